@@ -1,0 +1,152 @@
+"""ailc-hw: run the paper's experiment (default), any experiment file, or the bounds (7)-(8).
+
+    ailc-hw --backend sim                 # configs/paper.yaml, both sets, tables at the end
+    ailc-hw run --backend sim --config FILE [--iterations N] [--tau-f S] [--out DIR]
+    ailc-hw bounds [--config FILE]
+    ailc-hw config-doc                    # the key-by-key config reference (Markdown)
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+from .config.base import ConfigError
+
+ROOT = Path(__file__).resolve().parents[1]
+DEFAULT_CONFIG = ROOT / "configs" / "paper.yaml"
+SUBCOMMANDS = ("run", "bounds", "config-doc")
+
+
+def _add_common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", type=Path, default=DEFAULT_CONFIG,
+                   help="experiment file (default: configs/paper.yaml, the paper's experiment)")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="ailc-hw", description="Anticipative ILC (Polushin & Tayebi 2005) on the CRS A465. "
+        "Without a subcommand, 'run' is implied.")
+    sub = parser.add_subparsers(dest="command")
+    run = sub.add_parser("run", help="run trial sets and write DIR/summary.json")
+    _add_common(run)
+    run.add_argument("--backend", choices=["sim"], default="sim",
+                     help="sim: the analytic A465 simulation (no hardware)")
+    run.add_argument("--iterations", type=int, default=None,
+                     help="trials per set (overrides 'iterations')")
+    run.add_argument("--tau-f", type=float, default=None, dest="tau_f",
+                     help="run one set with this forward window tau_f [s] (tau_b of the first set)")
+    run.add_argument("--duration", type=float, default=None,
+                     help="trial length T [s] (overrides 'trial_duration_s')")
+    run.add_argument("--out", type=Path, default=None,
+                     help="run directory (default: runs/<date-time>)")
+    run.add_argument("--pacing", choices=["none", "realtime"], default=None,
+                     help="none: as fast as possible (sim default); realtime: 1/rate deadlines")
+    run.add_argument("--quiet", action="store_true", help="print only the final tables")
+    b = sub.add_parser("bounds", help="the bounds (7)-(8) and the sampled-loop gain check")
+    _add_common(b)
+    sub.add_parser("config-doc", help="print the key-by-key configuration reference (Markdown)")
+    return parser
+
+
+def _overrides(args) -> dict:
+    o = {}
+    if getattr(args, "iterations", None) is not None:
+        o["iterations"] = args.iterations
+    if getattr(args, "duration", None) is not None:
+        o["trial_duration_s"] = args.duration
+    return o
+
+
+def _prepare(args):
+    """Everything that is checked before anything moves: config, reference, bounds."""
+    from .bounds import paper_bounds, sampled_gain_check
+    from .config.experiment import load_experiment
+    from .reference import generate
+    from .units import controller_units
+
+    exp, robot = load_experiment(args.config, _overrides(args))
+    units = controller_units(robot, exp.units)
+    ref = generate(robot, exp.reference, 1.0 / exp.rate_hz, exp.trial_duration_s)
+    bounds = paper_bounds(robot, ref, exp, units)
+    theta_star = bounds.theta_star if exp.learning.theta_star == "auto" else exp.learning.theta_star
+    gains = sampled_gain_check(robot, ref, exp, units, exp.plant.amplifier)
+    return exp, robot, units, ref, bounds, theta_star, gains
+
+
+def cmd_bounds(args, out) -> int:
+    from .report import print_bounds
+
+    exp, robot, units, ref, bounds, theta_star, gains = _prepare(args)
+    print_bounds(out, exp, bounds, theta_star, gains)
+    return 0
+
+
+def cmd_run(args, out) -> int:
+    from .report import LiveReport, print_comparison, print_set_table
+    from .session import Session
+
+    exp, robot, units, ref, bounds, theta_star, gains = _prepare(args)
+    sets = list(exp.sets)
+    if args.tau_f is not None:
+        if args.tau_f < 0:
+            raise ConfigError(f"--tau-f = {args.tau_f}: must be >= 0")
+        first = sets[0]
+        sets = [first.model_copy(update={"name": f"tau_f_{args.tau_f:g}", "tau_f_s": args.tau_f})]
+    for w in gains.warnings(theta_star):
+        out.print(f"[yellow]warning:[/] theta* {w}")
+    from sim_backend import SimBackend
+
+    backend = SimBackend(robot, exp.plant, 1.0 / exp.rate_hz)
+    out_dir = args.out or Path("runs") / time.strftime("%Y%m%d-%H%M%S")
+    live = LiveReport(out, quiet=args.quiet)
+    session = Session(exp, robot, backend, ref, units, theta_star, out_dir,
+                      pacing=args.pacing or "none", report=live,
+                      extra_summary={"backend": args.backend, "config_file": str(args.config),
+                                     "bounds": bounds.as_dict()})
+    out.print(f"ailc-hw: {args.config.name}, {len(sets)} set(s) x {exp.iterations} trials x "
+              f"{exp.trial_duration_s:g} s at {exp.rate_hz:g} Hz, theta* = {theta_star:.4g} "
+              f"({exp.units}), backend {args.backend}, out {out_dir}")
+    summary = session.run(sets)
+    for s in summary["sets"]:
+        print_set_table(out, s)
+    if len(summary["sets"]) > 1:
+        print_comparison(out, summary["sets"])
+    out.print(f"summary: {out_dir / 'summary.json'}")
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    from rich.console import Console
+
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if not argv or (argv[0] not in SUBCOMMANDS and argv[0] not in ("-h", "--help")):
+        argv.insert(0, "run")
+    args = build_parser().parse_args(argv)
+    out = Console(highlight=False)
+    try:
+        if args.command == "config-doc":
+            from .docs import config_reference
+
+            print(config_reference())
+            return 0
+        if args.command == "bounds":
+            return cmd_bounds(args, out)
+        return cmd_run(args, out)
+    except ConfigError as exc:
+        print(f"ailc-hw: configuration error, nothing was started:\n{exc}", file=sys.stderr)
+        return 2
+    except Exception as exc:  # noqa: BLE001
+        from .reference import ReferenceError
+        from .session import ResetConditionError
+
+        if isinstance(exc, (ReferenceError, ResetConditionError)):
+            print(f"ailc-hw: {exc}", file=sys.stderr)
+            return 3
+        raise
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,6 @@
+"""Typed, frozen, validated configuration."""
+
+from .base import ConfigError, load_model
+from .robot import RobotConfig
+
+__all__ = ["ConfigError", "RobotConfig", "load_model"]

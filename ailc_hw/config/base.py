@@ -1,0 +1,118 @@
+"""YAML -> typed, frozen config objects; every error names the file, the key path, the value and
+what is allowed. Validation is pydantic's (strict types, unknown keys refused); this module only
+loads YAML safely and turns pydantic's report into one message a user can act on."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any, TypeVar
+
+import yaml
+from pydantic import BaseModel, ConfigDict, Field, ValidationError
+
+M = TypeVar("M", bound=BaseModel)
+
+
+class ConfigError(ValueError):
+    """A config file that cannot be used; raised before anything moves."""
+
+
+class Strict(BaseModel):
+    """Base of every config section: immutable, no unknown keys, no silent type coercion."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, strict=True)
+
+
+def Doc(description: str, **constraints: Any) -> Any:  # noqa: N802 - reads like a declaration
+    """A field with its documentation and range, declared once."""
+    return Field(description=description, **constraints)
+
+
+Vec = Annotated[list[float], Field(min_length=1)]
+
+
+def _allowed(model: type[BaseModel], loc: tuple) -> str:
+    """The description (and range) of the field at loc, for the error message."""
+    current: Any = model
+    info = None
+    for part in loc:
+        if isinstance(part, int) or current is None:
+            continue
+        fields = getattr(current, "model_fields", None)
+        if not fields or part not in fields:
+            return ""
+        info = fields[part]
+        ann = info.annotation
+        args = getattr(ann, "__args__", ()) or ()
+        nested = [a for a in (ann, *args) if isinstance(a, type) and issubclass(a, BaseModel)]
+        current = nested[0] if nested else None
+    if info is None:
+        return ""
+    parts = [info.description or ""]
+    for meta in info.metadata:
+        for name in ("gt", "ge", "lt", "le", "min_length", "max_length"):
+            if hasattr(meta, name) and getattr(meta, name) is not None:
+                parts.append(f"{name}={getattr(meta, name)}")
+    return "; ".join(p for p in parts if p)
+
+
+def format_validation_error(err: ValidationError, model: type[BaseModel], source: str) -> str:
+    lines = [f"{source}: invalid configuration ({err.error_count()} problem(s)):"]
+    for e in err.errors():
+        key = ".".join(str(p) for p in e["loc"]) or "<top level>"
+        value = e.get("input")
+        shown = "<missing>" if e["type"] == "missing" else repr(value)
+        if len(shown) > 80:
+            shown = shown[:77] + "..."
+        allowed = _allowed(model, tuple(e["loc"]))
+        line = f"  {key} = {shown}: {e['msg']}"
+        if allowed:
+            line += f" (allowed: {allowed})"
+        lines.append(line)
+    return "\n".join(lines)
+
+
+def read_yaml(path: Path) -> dict:
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ConfigError(f"{path}: cannot read config file: {exc.strerror}") from None
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"{path}: not valid YAML: {exc}") from None
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: top level must be a mapping of keys, got {type(data).__name__}")
+    return data
+
+
+def validate(model: type[M], data: dict, source: str) -> M:
+    """Build a frozen config object or raise ConfigError naming every bad key; nothing half-loaded."""
+    try:
+        return model.model_validate(data)
+    except ValidationError as err:
+        raise ConfigError(format_validation_error(err, model, source)) from None
+
+
+def load_model(model: type[M], path: str | Path) -> M:
+    path = Path(path)
+    return validate(model, read_yaml(path), str(path))
+
+
+def reference_markdown(model: type[BaseModel], title: str) -> str:
+    """Generated key-by-key reference of a config model (docs/config-reference.md)."""
+    out = [f"## {title}", "", "| key | type | meaning and range |", "|---|---|---|"]
+
+    def walk(m: type[BaseModel], prefix: str) -> None:
+        for name, info in m.model_fields.items():
+            key = f"{prefix}{name}"
+            ann = info.annotation
+            args = getattr(ann, "__args__", ()) or ()
+            nested = [a for a in (ann, *args) if isinstance(a, type) and issubclass(a, BaseModel)]
+            tname = getattr(ann, "__name__", None) or str(ann).replace("typing.", "")
+            out.append(f"| `{key}` | {tname} | {_allowed(m, (name,))} |")
+            for sub in nested:
+                walk(sub, key + ("[].") if "list" in str(ann) else key + ".")
+
+    walk(model, "")
+    return "\n".join(out) + "\n"

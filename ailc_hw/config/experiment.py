@@ -1,0 +1,158 @@
+"""An experiment file (configs/paper.yaml): the paper's laws, their gains, the reference, the trials,
+and the simulated plant. Units of the gains are fixed by ``units`` (see ailc_hw.units)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Literal, Union
+
+from pydantic import Field, model_validator
+
+from .base import ConfigError, Doc, Strict, read_yaml, validate
+
+Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
+
+
+class TrialSet(Strict):
+    name: str = Doc("label of the set in tables and logs")
+    tau_b_s: float = Doc("backward window tau_b of (4) [s]", ge=0, le=100)
+    tau_f_s: float = Doc("forward (anticipative) window tau_f of (4) [s]", ge=0, le=100)
+
+
+class Controller(Strict):
+    kp: float = Doc("K_P = kp * I of (3), in the units of `units`", gt=0, le=1e6)
+    kd: float = Doc("K_D = kd * I of (3), in the units of `units`", gt=0, le=1e6)
+    sigma: float = Doc("sigma of (3) and (6), in the units of nu", gt=0, le=1e6)
+
+
+class Estimator(Strict):
+    rho_nu: float = Doc("cut-off rho of the on-line dirty derivative (13) for nu [rad/s]",
+                        gt=0, le=1e5)
+
+
+class Learning(Strict):
+    gamma: float = Doc("learning gain gamma of (4)", gt=0, le=1e6)
+    theta_star: Union[Literal["auto"], Annotated[float, Field(gt=0, le=1e9)]] = Doc(
+        "theta* of (4): a number (controller units) or 'auto' = 2 beta + alpha of (7)-(8)")
+    v0: float = Doc("switching threshold v0 of (9), in the units of w", gt=0, le=1e6)
+    w_estimator: Literal["dirty_derivative", "smoother"] = Doc(
+        "off-line estimate of w (Remark 2): the filter (13) with rho_w (the paper's), or a zero-phase"
+        " Savitzky-Golay derivative")
+    rho_w: float = Doc("cut-off rho of the dirty derivative for w [rad/s]", gt=0, le=1e5)
+    smoother_window_s: float = Doc("window of the zero-phase smoother [s]", gt=0, le=10)
+
+
+class Reference(Strict):
+    start_m: Vec3 = Doc("start point of the ellipse in the mounting-plate frame [m] (Z0 is in it)")
+    tool_rotation: Annotated[list[Vec3], Field(min_length=3, max_length=3)] = Doc(
+        "constant flange orientation (rows of a rotation matrix, mounting-plate frame)")
+    x0_m: float = Doc("X0 of the Section 4 ellipse [m]", ge=0, le=1)
+    y0_m: float = Doc("Y0 of the Section 4 ellipse [m]", ge=0, le=1)
+    frequency_hz: float = Doc("ellipse frequency (paper: 0.1 Hz)", gt=0, le=10)
+    ik_seed_deg: Annotated[list[float], Field(min_length=1)] = Doc(
+        "joint angles near the start pose; picks the IK branch [deg]")
+    limit_margin_deg: float = Doc("required distance of q_d from every joint limit [deg]",
+                                  ge=0, le=90)
+    min_singular_value: float = Doc("smallest allowed singular value of the Jacobian along q_d",
+                                    ge=0, le=10)
+
+
+class Reset(Strict):
+    mode: Literal["exact", "perturbed"] = Doc(
+        "start state of each simulated trial: exactly q_d(0) at rest, or perturbed")
+    perturbation_rad: float = Doc("radius of the random start perturbation per trial [rad]",
+                                  ge=0, le=1)
+    delta_q: float = Doc("delta_q of the resetting condition (10); a trial outside it is refused",
+                         gt=0, le=10)
+    seed: int = Doc("seed of the start perturbations", ge=0)
+
+
+class Disturbance(Strict):
+    kind: Literal["none", "constant", "sinusoid"] = Doc("iteration-invariant d(t) of Assumption 2")
+    amplitude_nm: Annotated[list[float], Field(min_length=1)] = Doc("per-joint amplitude [N m]")
+    frequency_hz: float = Doc("sinusoid frequency [Hz]", ge=0, le=500)
+
+
+class ModelError(Strict):
+    mass: float = Doc("plant link masses (and inertias) = nominal x this", gt=0, le=10)
+    armature: float = Doc("plant armature = nominal x this", gt=0, le=10)
+    friction: float = Doc("plant viscous and Coulomb friction = nominal x this", ge=0, le=10)
+
+
+class Plant(Strict):
+    amplifier: Literal["current", "voltage"] = Doc(
+        "current: torque as commanded; voltage: motor back-EMF adds G^2 kt ke / R joint damping")
+    substeps: int = Doc("RK4 steps per control period", ge=1, le=100)
+    encoder_quantisation: bool = Doc("quantise positions to the encoder counts per revolution")
+    noise_std_rad: float = Doc("additive Gaussian measurement noise on q [rad]", ge=0, le=0.1)
+    seed: int = Doc("seed of the measurement noise", ge=0)
+    disturbance: Disturbance = Doc("the disturbance d(t)")
+    model_error: ModelError = Doc("plant parameters relative to the nominal robot description")
+
+
+class Bounds(Strict):
+    over: Literal["reference", "joint_limits"] = Doc(
+        "set over which lambda_max(M), k_c, k_g are sampled: a neighbourhood of q_d, or the limits")
+    neighbourhood_rad: float = Doc("radius of the neighbourhood of q_d [rad]", ge=0, le=3.2)
+    samples: int = Doc("random configurations sampled", ge=10, le=1_000_000)
+    seed: int = Doc("seed of the sampling", ge=0)
+
+
+class ExperimentConfig(Strict):
+    robot: str = Doc("robot description file, relative to this file")
+    units: Literal["joint_si", "motor_volts"] = Doc(
+        "reading of the gains: joint_si = N m and joint rad; motor_volts = amplifier volts against "
+        "motor-side rad (Quanser reading, q_m = G q, joint torque = G kt ka u)")
+    rate_hz: float = Doc("control rate [Hz]", ge=10, le=20000)
+    trial_duration_s: float = Doc("trial length T [s] (paper: 20 s in e_sum, 10 s in the text)",
+                                  gt=0, le=3600)
+    iterations: int = Doc("trials per set (k = 0 .. iterations-1; theta_0 = 0)", ge=1, le=10000)
+    sets: Annotated[list[TrialSet], Field(min_length=1)] = Doc("trial sets run one after another")
+    controller: Controller = Doc("gains of (3)")
+    estimator: Estimator = Doc("on-line velocity-error estimate")
+    learning: Learning = Doc("laws (4)-(9)")
+    reference: Reference = Doc("the Section 4 ellipse")
+    reset: Reset = Doc("resetting between trials and condition (10)")
+    plant: Plant = Doc("the simulated plant (sim backend only)")
+    bounds: Bounds = Doc("the bounds (7)-(8)")
+
+    @model_validator(mode="after")
+    def _grid(self) -> "ExperimentConfig":
+        dt = 1.0 / self.rate_hz
+        for key, value in (("trial_duration_s", self.trial_duration_s),):
+            if abs(value / dt - round(value / dt)) > 1e-6:
+                raise ValueError(f"{key} = {value} is not a whole number of periods 1/rate_hz")
+        for i, s in enumerate(self.sets):
+            for key in ("tau_b_s", "tau_f_s"):
+                v = getattr(s, key)
+                if abs(v / dt - round(v / dt)) > 1e-6:
+                    raise ValueError(f"sets.{i}.{key} = {v} is not a whole number of periods")
+        return self
+
+
+def load_experiment(path: str | Path, overrides: dict | None = None):
+    """Load an experiment file and its robot file; overrides are applied (by key path) before
+    validation so a bad command-line value is refused the same way as a bad file."""
+    path = Path(path)
+    data = read_yaml(path)
+    for key, value in (overrides or {}).items():
+        node = data
+        parts = key.split(".")
+        for p in parts[:-1]:
+            node = node[int(p)] if isinstance(node, list) else node.setdefault(p, {})
+        last = parts[-1]
+        if isinstance(node, list):
+            node[int(last)] = value
+        else:
+            node[last] = value
+    exp = validate(ExperimentConfig, data, str(path))
+    robot_path = (path.parent / exp.robot).resolve()
+    from ..robot import load as load_robot  # late: config must not import the kernels to validate
+
+    robot = load_robot(robot_path)
+    if len(exp.reference.ik_seed_deg) != robot.n:
+        raise ConfigError(f"{path}: reference.ik_seed_deg has {len(exp.reference.ik_seed_deg)} "
+                          f"entries, the robot has {robot.n} joints")
+    if exp.plant.disturbance.kind != "none" and len(exp.plant.disturbance.amplitude_nm) != robot.n:
+        raise ConfigError(f"{path}: plant.disturbance.amplitude_nm needs {robot.n} entries")
+    return exp, robot

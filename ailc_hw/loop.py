@@ -1,0 +1,126 @@
+"""The fixed-rate loop: absolute deadlines on a monotonic clock, per-phase timing, overrun
+accounting. The same code runs every backend.
+
+Pacing:
+- ``realtime``: sleep until ``spin_us`` before the deadline, then spin (a plain sleep on a stock
+  kernel is late by the timer slack; spinning the last ~200 us removes most of it).
+- ``none``: as fast as possible (simulation); lateness is then zero by definition.
+- ``hardware``: the backend's read blocks until fresh data, so the read paces the cycle; lateness
+  is measured against the nominal grid all the same.
+
+A late cycle is counted and the slots it overran are skipped: deadlines stay on the grid
+t0 + i * period (the phase is kept) and there is never a burst of catch-up cycles (ros2_control's
+policy). The cycle function gets the slot index i, so the trajectory follows the clock.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+PACINGS = ("realtime", "none", "hardware")
+
+
+@dataclass
+class TrialTiming:
+    """Preallocated per-cycle records of one trial (ns); slots never run keep ran = False."""
+
+    start_ns: np.ndarray
+    lateness_ns: np.ndarray
+    read_ns: np.ndarray
+    compute_ns: np.ndarray
+    write_ns: np.ndarray
+    ran: np.ndarray
+    misses: int = 0
+    cycles: int = 0
+
+    @classmethod
+    def allocate(cls, slots: int) -> "TrialTiming":
+        z = lambda: np.zeros(slots, np.int64)  # noqa: E731
+        return cls(z(), z(), z(), z(), z(), np.zeros(slots, bool))
+
+    def reset(self) -> None:
+        for a in (self.start_ns, self.lateness_ns, self.read_ns, self.compute_ns, self.write_ns):
+            a[:] = 0
+        self.ran[:] = False
+        self.misses = 0
+        self.cycles = 0
+
+    def statistics(self) -> dict:
+        """p50 / p99 / p99.9 / max of lateness and cycle time (read + compute + write) in us."""
+        ran = self.ran
+        out = {"cycles": int(self.cycles), "deadline_misses": int(self.misses)}
+        if not ran.any():
+            return out
+        lat = self.lateness_ns[ran] / 1e3
+        cyc = (self.read_ns[ran] + self.compute_ns[ran] + self.write_ns[ran]) / 1e3
+        for name, values in (("lateness_us", lat), ("cycle_us", cyc),
+                             ("read_us", self.read_ns[ran] / 1e3),
+                             ("compute_us", self.compute_ns[ran] / 1e3),
+                             ("write_us", self.write_ns[ran] / 1e3)):
+            p = np.percentile(values, [50, 99, 99.9])
+            out[f"{name}_p50"] = round(float(p[0]), 3)
+            out[f"{name}_p99"] = round(float(p[1]), 3)
+            out[f"{name}_p999"] = round(float(p[2]), 3)
+            out[f"{name}_max"] = round(float(values.max()), 3)
+        return out
+
+
+def run_cycles(backend, cycle, slots: int, period_s: float, pacing: str, timing: TrialTiming,
+               q: np.ndarray, tau: np.ndarray, spin_us: float = 200.0, stop=None) -> int:
+    """Run slots 0..slots-1: read_encoders(q) -> cycle(i, q, tau) -> write_torques(tau).
+
+    cycle(i, q, tau) fills tau and returns 0 to go on, or a non-zero code to end the trial after
+    this cycle's write (a trip writes zero torque itself). ``stop`` is an optional one-element
+    array set non-zero from outside (a signal handler) to end the loop. Returns the last code."""
+    if pacing not in PACINGS:
+        raise ValueError(f"pacing must be one of {PACINGS}")
+    clock = time.perf_counter_ns
+    sleep = time.sleep
+    period = int(round(period_s * 1e9))
+    spin = int(spin_us * 1e3)
+    paced = pacing == "realtime"
+    read, write = backend.read_encoders, backend.write_torques
+    start_ns, lateness, read_ns = timing.start_ns, timing.lateness_ns, timing.read_ns
+    compute_ns, write_ns, ran = timing.compute_ns, timing.write_ns, timing.ran
+    t0 = clock() + (period if paced else 0)
+    i = 0
+    code = 0
+    cycles = 0
+    misses = 0
+    while i < slots:
+        deadline = t0 + i * period
+        if paced:
+            now = clock()
+            if deadline - now > spin:
+                sleep((deadline - now - spin) * 1e-9)
+            while clock() < deadline:
+                pass
+        a = clock()
+        read(q)
+        b = clock()
+        code = cycle(i, q, tau)
+        c = clock()
+        write(tau)
+        d = clock()
+        start_ns[i] = a
+        lateness[i] = a - deadline if pacing != "none" else 0
+        read_ns[i] = b - a
+        compute_ns[i] = c - b
+        write_ns[i] = d - c
+        ran[i] = True
+        cycles += 1
+        if code or (stop is not None and stop[0]):
+            break
+        i += 1
+        if paced:
+            overrun = d - (t0 + i * period)
+            if overrun > 0:  # the next deadline has passed: skip the slots it took, keep the phase
+                skipped = overrun // period + 1
+                misses += int(skipped)
+                i += int(skipped)
+    timing.cycles = cycles
+    timing.misses = misses
+    return code

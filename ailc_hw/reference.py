@@ -1,0 +1,103 @@
+"""The Section 4 reference: a horizontal ellipse at constant tool orientation, mapped to
+q_d, q_d', q_d'' on the loop's sample grid with analytic derivatives."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .config.experiment import Reference as ReferenceConfig
+from .robot import Robot
+
+
+class ReferenceError(ValueError):
+    """The reference cannot be tracked safely (limits, speed, singularity); nothing has moved."""
+
+
+@dataclass(frozen=True)
+class JointReference:
+    t: np.ndarray  # (N+1,)
+    q: np.ndarray  # (N+1, n)
+    qd: np.ndarray
+    qdd: np.ndarray
+    x: np.ndarray  # (N+1, 3) desired flange position
+    rotation: np.ndarray  # (3, 3) constant flange orientation
+    min_singular_value: float
+    min_limit_margin_rad: float
+
+    @property
+    def dt(self) -> float:
+        return float(self.t[1] - self.t[0])
+
+
+def ellipse(t, cfg: ReferenceConfig):
+    """Flange position, velocity, acceleration of the paper's ellipse (Section 4), task frame moved
+    to cfg.start_m: x = X0 (1 - cos wt), y = Y0 sin wt, z = const."""
+    w = 2.0 * np.pi * cfg.frequency_hz
+    t = np.asarray(t, float)
+    c, s = np.cos(w * t), np.sin(w * t)
+    z = np.zeros_like(t)
+    p = np.stack([cfg.x0_m * (1 - c), cfg.y0_m * s, z], axis=-1) + np.asarray(cfg.start_m)
+    v = np.stack([cfg.x0_m * w * s, cfg.y0_m * w * c, z], axis=-1)
+    a = np.stack([cfg.x0_m * w * w * c, -cfg.y0_m * w * w * s, z], axis=-1)
+    return p, v, a
+
+
+def generate(robot: Robot, cfg: ReferenceConfig, dt: float, duration: float) -> JointReference:
+    """q_d by inverse kinematics continuous from the seed; q_d' = J^-1 x'; q_d'' = J^-1 (x'' - J' q_d').
+
+    Checked before anything runs: joint-limit margin, speed and acceleration limits, and the
+    distance from singularity (smallest singular value of J)."""
+    n_samples = int(round(duration / dt)) + 1
+    t = np.arange(n_samples) * dt
+    p, v, a = ellipse(t, cfg)
+    R = np.asarray(cfg.tool_rotation, float)
+    if not np.allclose(R @ R.T, np.eye(3), atol=1e-9) or np.linalg.det(R) < 0:
+        raise ReferenceError("reference.tool_rotation is not a rotation matrix")
+    n = robot.n
+    q = np.empty((n_samples, n))
+    qd = np.empty((n_samples, n))
+    qdd = np.empty((n_samples, n))
+    pose = np.eye(4)
+    pose[:3, :3] = R
+    seed = np.radians(cfg.ik_seed_deg)
+    smin = np.inf
+    for i in range(n_samples):
+        pose[:3, 3] = p[i]
+        q[i] = robot.ik(pose, seed)
+        J = robot.jacobian(q[i])
+        smin = min(smin, float(np.linalg.svd(J, compute_uv=False)[-1]))
+        xd = np.concatenate([v[i], np.zeros(3)])
+        qd[i] = np.linalg.solve(J, xd)
+        xdd = np.concatenate([a[i], np.zeros(3)]) - robot.jacobian_dot_qd(q[i], qd[i])
+        qdd[i] = np.linalg.solve(J, xdd)
+        seed = q[i] + qd[i] * dt  # predictor keeps the next solve on this branch
+    margin = float(np.min(np.minimum(q - robot.q_min, robot.q_max - q)))
+    ref = JointReference(t, q, qd, qdd, p, R, smin, margin)
+    check(robot, cfg, ref)
+    return ref
+
+
+def check(robot: Robot, cfg: ReferenceConfig, ref: JointReference) -> None:
+    problems = []
+    need = np.radians(cfg.limit_margin_deg)
+    if ref.min_limit_margin_rad < need:
+        lo = np.min(ref.q - robot.q_min, axis=0)
+        hi = np.min(robot.q_max - ref.q, axis=0)
+        j = int(np.argmin(np.minimum(lo, hi)))
+        problems.append(f"joint {j + 1} comes within {np.degrees(ref.min_limit_margin_rad):.1f} deg "
+                        f"of its limit (reference.limit_margin_deg = {cfg.limit_margin_deg})")
+    speed = np.max(np.abs(ref.qd), axis=0)
+    for j in np.flatnonzero(speed > robot.qd_max):
+        problems.append(f"joint {j + 1} speed {np.degrees(speed[j]):.1f} deg/s exceeds "
+                        f"{np.degrees(robot.qd_max[j]):.1f} deg/s")
+    acc = np.max(np.abs(ref.qdd), axis=0)
+    for j in np.flatnonzero(acc > robot.qdd_max):
+        problems.append(f"joint {j + 1} acceleration {np.degrees(acc[j]):.1f} deg/s^2 exceeds "
+                        f"{np.degrees(robot.qdd_max[j]):.1f} deg/s^2")
+    if ref.min_singular_value < cfg.min_singular_value:
+        problems.append(f"smallest Jacobian singular value {ref.min_singular_value:.4f} is below "
+                        f"reference.min_singular_value = {cfg.min_singular_value}")
+    if problems:
+        raise ReferenceError("reference rejected before anything moves:\n  " + "\n  ".join(problems))

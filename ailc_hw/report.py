@@ -1,0 +1,81 @@
+"""Terminal output: the live per-iteration line, the per-set tables and the side-by-side comparison."""
+
+from __future__ import annotations
+
+import numpy as np
+from rich.table import Table
+
+
+class LiveReport:
+    """Session callback: one line per finished trial (quiet under --quiet)."""
+
+    def __init__(self, console, quiet: bool = False):
+        self.console = console
+        self.quiet = quiet
+
+    def __call__(self, kind: str, **kw) -> None:
+        if self.quiet:
+            return
+        if kind == "set":
+            self.console.print(f"set {kw['set']}: tau_b = {kw['tau_b']:g} s, tau_f = {kw['tau_f']:g} s")
+        elif kind == "iteration":
+            r = kw["record"]
+            self.console.print(
+                f"  k={r['k']:>3}  e_sum={r['e_sum']:.5f} rad  sup|w|={r['sup_w']:.4f}  "
+                f"law={r['law']:<2}  theta_max={r['theta_max']:.4g}  misses={r['deadline_misses']}  "
+                f"({r['wall_s']:.2f} s)")
+
+
+def print_set_table(console, s: dict) -> None:
+    t = Table(title=f"set {s['name']} (tau_b = {s['tau_b']:g} s, tau_f = {s['tau_f']:g} s)"
+              + (f", frozen by (9) from k = {s['frozen_at']}" if s["frozen_at"] is not None else ""))
+    for col in ("k", "e_sum [rad]", "sup |w|", "law", "max theta", "misses", "clamps",
+                "cycle p50 [us]"):
+        t.add_column(col, justify="right")
+    for r in s["iterations"]:
+        t.add_row(str(r["k"]), f"{r['e_sum']:.5f}", f"{r['sup_w']:.4f}", r["law"],
+                  f"{r['theta_max']:.4g}", str(r["deadline_misses"]), str(r["torque_clamps"]),
+                  f"{r.get('cycle_us_p50', float('nan')):.1f}")
+    console.print(t)
+
+
+def print_comparison(console, sets: list[dict]) -> None:
+    t = Table(title="e_sum per iteration, side by side [rad]")
+    t.add_column("k", justify="right")
+    for s in sets:
+        t.add_column(f"{s['name']} (tau_f={s['tau_f']:g})", justify="right")
+    if len(sets) == 2:
+        t.add_column("ratio", justify="right")
+    depth = max(len(s["iterations"]) for s in sets)
+    for k in range(depth):
+        vals = [s["iterations"][k]["e_sum"] if k < len(s["iterations"]) else np.nan for s in sets]
+        row = [str(k)] + [f"{v:.5f}" for v in vals]
+        if len(sets) == 2:
+            row.append(f"{vals[1] / vals[0]:.3f}")
+        t.add_row(*row)
+    console.print(t)
+
+
+def print_bounds(console, exp, b, theta_star, gains) -> None:
+    t = Table(title=f"bounds (7)-(8), sampled over {b.over} ({b.samples} configurations)")
+    t.add_column("quantity")
+    t.add_column("value", justify="right")
+    for name, v in (("lambda_max(M) [kg m^2]", b.lambda_max_M), ("k_c", b.k_c),
+                    ("k_g [N m]", b.k_g), ("k_d [N m]", b.k_d), ("qd_max [rad/s]", b.qd_max),
+                    ("qdd_max [rad/s^2]", b.qdd_max), ("alpha (7)", b.alpha), ("beta (8)", b.beta),
+                    ("2 beta + alpha [N m]", b.theta_star_joint_nm),
+                    (f"theta* lower bound [{exp.units}]", b.theta_star),
+                    (f"theta* used [{exp.units}]", theta_star)):
+        t.add_row(name, f"{v:.5g}")
+    console.print(t)
+    g = Table(title=f"sampled-loop limit of the gain on nu at {exp.rate_hz:g} Hz, rho_nu = "
+              f"{exp.estimator.rho_nu:g} ({exp.plant.amplifier}-mode amplifier)")
+    for col in ("joint", "inertia [kg m^2]", "damping [N m s/rad]", "max gain [N m s/rad]",
+                "max theta"):
+        g.add_column(col, justify="right")
+    for j in range(len(gains.inertia)):
+        g.add_row(str(j + 1), f"{gains.inertia[j]:.3f}", f"{gains.damping[j]:.2f}",
+                  f"{gains.max_gain_joint[j]:.4g}", f"{gains.max_theta[j]:.4g}")
+    console.print(g)
+    for w in gains.warnings(theta_star):
+        console.print(f"[yellow]warning:[/] theta* {w}")
