@@ -13,6 +13,7 @@ import numpy as np
 from scipy.linalg import expm
 
 from .config.experiment import ExperimentConfig
+from .estimators import filter_coefficients
 from .reference import JointReference
 from .robot import Robot
 from .units import ControllerUnits
@@ -86,7 +87,7 @@ def paper_bounds(robot: Robot, ref: JointReference, exp: ExperimentConfig,
 
 def _closed_loop_radius(m: float, b: float, kp: float, g: float, rho: float, dt: float) -> float:
     """Spectral radius of one joint m e'' = -b e' - tau, tau = kp e + g nu, nu = T_f(e), sampled
-    at dt with the torque held over the period (ZOH) and the exact discrete filter."""
+    at dt with the torque held over the period (ZOH) and the discrete filter of the estimators."""
     A = np.array([[0.0, 1.0], [0.0, -b / m]])
     B = np.array([[0.0], [1.0 / m]])
     aug = np.zeros((3, 3))
@@ -94,14 +95,16 @@ def _closed_loop_radius(m: float, b: float, kp: float, g: float, rho: float, dt:
     aug[:2, 2:] = B * dt
     E = expm(aug)
     Phi, Gam = E[:2, :2], E[:2, 2]
-    a = np.exp(-rho * dt)
-    # state (e, e', x_filter); nu = rho (e - x)
-    cl = np.zeros((3, 3))
+    a, c = filter_coefficients(rho, dt)
+    # state z_k = (e_k, e'_k, x_{k-1}, e_{k-1}); x_k = a x_{k-1} + (1-a-c) e_{k-1} + c e_k
+    x_row = np.array([c, 0.0, a, 1.0 - a - c])
+    nu_row = rho * (np.array([1.0, 0.0, 0.0, 0.0]) - x_row)
+    tau_row = kp * np.array([1.0, 0.0, 0.0, 0.0]) + g * nu_row
+    cl = np.zeros((4, 4))
     cl[:2, :2] = Phi
-    cl[:2, 0] -= Gam * (kp + g * rho)
-    cl[:2, 2] += Gam * g * rho
-    cl[2, 0] = 1.0 - a
-    cl[2, 2] = a
+    cl[:2, :] -= np.outer(Gam, tau_row)
+    cl[2, :] = x_row
+    cl[3, 0] = 1.0
     return float(np.max(np.abs(np.linalg.eigvals(cl))))
 
 

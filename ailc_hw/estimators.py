@@ -8,55 +8,72 @@ from numba import njit
 from scipy.signal import savgol_filter
 
 
-@njit(cache=True)
-def dirty_derivative_step(state, u, decay, rho, out):
-    """One sample of T_f(s) = rho s / (s + rho), eq. (13), exact under a zero-order-hold input.
+def filter_coefficients(rho: float, dt: float) -> tuple[float, float]:
+    """(a, c) of the exact discrete filter: a = e^{-rho dt}, c = 1 - (1 - a) / (rho dt)."""
+    a = float(np.exp(-rho * dt))
+    return a, 1.0 - (1.0 - a) / (rho * dt)
 
-    Realisation x' = rho (u - x), y = rho (u - x); over one period dt with u held,
-    x <- e^{-rho dt} x + (1 - e^{-rho dt}) u. decay = e^{-rho dt}."""
-    for j in range(u.shape[0]):
+
+@njit(cache=True)
+def dirty_derivative_step(state, u, a, c, rho, first, out):
+    """One sample of T_f(s) = rho s / (s + rho), eq. (13), exact for an input that is linear
+    between samples (first-order hold): a ramp gives its slope exactly, a sine the gain and phase
+    of rho s / (s + rho) to O((rho dt)^2).
+
+    Realisation x' = rho (u - x), y = rho (u - x). Over one period with u linear from u_prev to u:
+        x <- a x + (1 - a - c) u_prev + c u,   a = e^{-rho dt}, c = 1 - (1 - a) / (rho dt).
+    state = [x (n), u_prev (n)]; first = True applies the initial state x(0) = state[:n]."""
+    n = u.shape[0]
+    for j in range(n):
+        if not first:
+            state[j] = a * state[j] + (1.0 - a - c) * state[n + j] + c * u[j]
+        state[n + j] = u[j]
         out[j] = rho * (u[j] - state[j])
-        state[j] = decay * state[j] + (1.0 - decay) * u[j]
 
 
 class DirtyDerivative:
-    """On-line filter (13)-(14) for n channels. reset() gives the zero initial state of the paper;
-    reset(u0) seeds the state so that the first output is zero for input u0 (no jump when a trial
-    starts off the reference)."""
+    """On-line filter (13)-(14) for n channels. reset() gives the zero initial state of the paper
+    (x(0) = 0, so nu(0) = rho qbar(0)); reset(u0) seeds x(0) = u0 so that the first output is zero
+    (no jump when a trial starts off the reference)."""
 
     def __init__(self, rho: float, dt: float, n: int):
         if rho <= 0 or dt <= 0:
             raise ValueError("rho and dt must be positive")
         self.rho = float(rho)
         self.dt = float(dt)
-        self.decay = float(np.exp(-rho * dt))
-        self.state = np.zeros(n)
+        self.a, self.c = filter_coefficients(rho, dt)
+        self.state = np.zeros(2 * n)
+        self._first = True
         self._out = np.zeros(n)
 
     def reset(self, initial_input=None) -> None:
-        if initial_input is None:
-            self.state[:] = 0.0
-        else:
-            self.state[:] = initial_input
+        n = self._out.shape[0]
+        self.state[:] = 0.0
+        if initial_input is not None:
+            self.state[:n] = initial_input
+        self._first = True
 
     def step(self, x) -> np.ndarray:
         """Filter one sample; returns the estimate (a view reused by the next call)."""
-        dirty_derivative_step(self.state, np.asarray(x, float), self.decay, self.rho, self._out)
+        dirty_derivative_step(self.state, np.asarray(x, float), self.a, self.c, self.rho,
+                              self._first, self._out)
+        self._first = False
         return self._out
 
 
 @njit(cache=True)
-def _filter_record(record, decay, rho, out):
-    state = np.zeros(record.shape[1])
+def _filter_record(record, a, c, rho, out):
+    state = np.zeros(2 * record.shape[1])
     for i in range(record.shape[0]):
-        dirty_derivative_step(state, record[i], decay, rho, out[i])
+        dirty_derivative_step(state, record[i], a, c, rho, i == 0, out[i])
 
 
 def dirty_derivative_offline(record: np.ndarray, rho: float, dt: float) -> np.ndarray:
     """The paper's w: the filter (13) with rho_w run over a whole trial's qbar, zero initial state."""
     record = np.ascontiguousarray(record, float)
     out = np.empty_like(record)
-    _filter_record(record, float(np.exp(-rho * dt)), float(rho), out)
+    a, c = filter_coefficients(rho, dt)
+    _filter_record(record, a, c, float(rho), out)
     return out
 
 

@@ -7,12 +7,12 @@ import numpy as np
 from numba import njit
 
 from .control import torque_into
-from .estimators import dirty_derivative_step
+from .estimators import dirty_derivative_step, filter_coefficients
 from .units import ControllerUnits
 
 
 @njit(cache=True)
-def control_cycle(i, q, q_d, pos_scale, torque_scale, filt, decay, rho, kp, kd, sigma, theta,
+def control_cycle(i, q, q_d, pos_scale, torque_scale, filt, fa, fc, rho, kp, kd, sigma, theta,
                   q_log, qbar_log, nu_log, tau_log, tau_out):
     """Cycle i: measured error (2) in controller units, nu by (13)-(14), tau by (3) -> joint N m."""
     n = q.shape[0]
@@ -21,7 +21,7 @@ def control_cycle(i, q, q_d, pos_scale, torque_scale, filt, decay, rho, kp, kd, 
     for j in range(n):
         q_log[i, j] = q[j]
         qbar[j] = (q_d[i, j] - q[j]) * pos_scale[j]
-    dirty_derivative_step(filt, qbar, decay, rho, nu)
+    dirty_derivative_step(filt, qbar, fa, fc, rho, i == 0, nu)
     u = tau_log[i]
     torque_into(qbar, nu, theta[i], kp, kd, sigma, u)
     for j in range(n):
@@ -43,8 +43,8 @@ class TrialController:
         self.kd = np.full(n, float(kd))
         self.sigma = float(sigma)
         self.rho = float(rho_nu)
-        self.decay = float(np.exp(-rho_nu * dt))
-        self.filt = np.zeros(n)
+        self.fa, self.fc = filter_coefficients(rho_nu, dt)
+        self.filt = np.zeros(2 * n)
         self.theta = np.zeros(slots)
         self.q_log = np.zeros((slots, n))
         self.qbar_log = np.zeros((slots, n))
@@ -62,7 +62,7 @@ class TrialController:
         self.filt[:] = 0.0
 
     def cycle(self, i: int, q: np.ndarray, tau: np.ndarray) -> int:
-        return control_cycle(i, q, self.q_d, self._ps, self._ts, self.filt, self.decay, self.rho,
+        return control_cycle(i, q, self.q_d, self._ps, self._ts, self.filt, self.fa, self.fc, self.rho,
                              self.kp, self.kd, self.sigma, self.theta, self.q_log, self.qbar_log,
                              self.nu_log, self.tau_log, tau)
 

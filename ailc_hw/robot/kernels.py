@@ -8,7 +8,7 @@ about ``z_i`` through ``o_i`` of DH frame ``i`` and moves links ``i..n-1``; link
 DH frame ``i + 1``.
 
 Layout of ``P`` for ``n`` joints:
-    dh[n, 4] (d, a, alpha, offset) | mass[n] | com[n, 3] (in link frame) |
+    dh[n, 5] (d, a, cos alpha, sin alpha, offset) | mass[n] | com[n, 3] (in link frame) |
     inertia[n, 3, 3] (about the COM, link frame) | armature[n] | gravity[3] (base frame, m/s^2)
 """
 
@@ -21,14 +21,16 @@ N_JOINTS = 6
 
 
 def param_size(n: int = N_JOINTS) -> int:
-    return 4 * n + n + 3 * n + 9 * n + n + 3
+    return 5 * n + n + 3 * n + 9 * n + n + 3
 
 
 def pack_params(dh, mass, com, inertia, armature, gravity) -> np.ndarray:
     """Pack the robot description into the flat vector the kernels read."""
     n = len(mass)
+    dh = np.asarray(dh, float).reshape(n, 4)
+    dh5 = np.column_stack([dh[:, 0], dh[:, 1], np.cos(dh[:, 2]), np.sin(dh[:, 2]), dh[:, 3]])
     parts = [
-        np.asarray(dh, float).reshape(n * 4),
+        dh5.reshape(n * 5),
         np.asarray(mass, float).reshape(n),
         np.asarray(com, float).reshape(n * 3),
         np.asarray(inertia, float).reshape(n * 9),
@@ -54,8 +56,8 @@ def make_scratch(n: int = N_JOINTS) -> np.ndarray:
 @njit(cache=True, inline="always")
 def _unpack(P, n):
     k = 0
-    dh = P[k:k + 4 * n].reshape((n, 4))
-    k += 4 * n
+    dh = P[k:k + 5 * n].reshape((n, 5))
+    k += 5 * n
     mass = P[k:k + n]
     k += n
     com = P[k:k + 3 * n].reshape((n, 3))
@@ -118,10 +120,9 @@ def frames(P, n, q, S):
             R[0, r, s] = 1.0 if r == s else 0.0
         o[0, r] = 0.0
     for i in range(n):
-        d, a_len, alpha, offset = dh[i, 0], dh[i, 1], dh[i, 2], dh[i, 3]
-        th = q[i] + offset
+        d, a_len, ca, sa = dh[i, 0], dh[i, 1], dh[i, 2], dh[i, 3]
+        th = q[i] + dh[i, 4]
         ct, st = np.cos(th), np.sin(th)
-        ca, sa = np.cos(alpha), np.sin(alpha)
         # local A = Tz(d) Rz(th) Tx(a) Rx(alpha)
         A00, A01, A02 = ct, -st * ca, st * sa
         A10, A11, A12 = st, ct * ca, -ct * sa
@@ -189,15 +190,27 @@ def _link_world_inertia(P, n, S):
         Ri = R[i + 1]
         for r in range(3):
             c[i, r] = o[i + 1, r] + Ri[r, 0] * com[i, 0] + Ri[r, 1] * com[i, 1] + Ri[r, 2] * com[i, 2]
+        # Iw = R I R^T: T = I R^T once, then the upper triangle of R T (Iw is symmetric)
+        I = inertia[i]
+        t00 = I[0, 0] * Ri[0, 0] + I[0, 1] * Ri[0, 1] + I[0, 2] * Ri[0, 2]
+        t10 = I[1, 0] * Ri[0, 0] + I[1, 1] * Ri[0, 1] + I[1, 2] * Ri[0, 2]
+        t20 = I[2, 0] * Ri[0, 0] + I[2, 1] * Ri[0, 1] + I[2, 2] * Ri[0, 2]
+        t01 = I[0, 0] * Ri[1, 0] + I[0, 1] * Ri[1, 1] + I[0, 2] * Ri[1, 2]
+        t11 = I[1, 0] * Ri[1, 0] + I[1, 1] * Ri[1, 1] + I[1, 2] * Ri[1, 2]
+        t21 = I[2, 0] * Ri[1, 0] + I[2, 1] * Ri[1, 1] + I[2, 2] * Ri[1, 2]
+        t02 = I[0, 0] * Ri[2, 0] + I[0, 1] * Ri[2, 1] + I[0, 2] * Ri[2, 2]
+        t12 = I[1, 0] * Ri[2, 0] + I[1, 1] * Ri[2, 1] + I[1, 2] * Ri[2, 2]
+        t22 = I[2, 0] * Ri[2, 0] + I[2, 1] * Ri[2, 1] + I[2, 2] * Ri[2, 2]
         for r in range(3):
-            for s in range(3):
-                acc = 0.0
-                for u in range(3):
-                    t = 0.0
-                    for v in range(3):
-                        t += inertia[i, u, v] * Ri[s, v]
-                    acc += Ri[r, u] * t
-                Iw[i, r, s] = acc
+            r0, r1, r2 = Ri[r, 0], Ri[r, 1], Ri[r, 2]
+            if r == 0:
+                Iw[i, 0, 0] = r0 * t00 + r1 * t10 + r2 * t20
+            if r <= 1:
+                Iw[i, r, 1] = r0 * t01 + r1 * t11 + r2 * t21
+            Iw[i, r, 2] = r0 * t02 + r1 * t12 + r2 * t22
+        Iw[i, 1, 0] = Iw[i, 0, 1]
+        Iw[i, 2, 0] = Iw[i, 0, 2]
+        Iw[i, 2, 1] = Iw[i, 1, 2]
 
 
 @njit(cache=True)

@@ -1,0 +1,63 @@
+# The paper's experiment read LITERALLY: K_P = K_D = 0.5 N m/rad at the joint, torque commanded
+# directly (current-mode amplifier). Kept to show truthfully what that reading does: far too weak for
+# a 20 kg arm, the arm sags under gravity in trial 0 and learning cannot recover it (README).
+# Key-by-key reference with ranges: docs/config-reference.md. Open points of the paper and how they
+# are decided here: docs/paper-reading.md.
+robot: a465.yaml
+
+# Unit reading of the paper's gains: "motor_volts" = the Quanser open-architecture reading. The
+# controller (3) sees motor-side angles q_m = G q [rad] and outputs amplifier volts u; the joint torque
+# is G kt ka u. The conversion lives in one place: the drive section of the robot file (ailc_hw.units).
+# The literal joint-side reading (N m, joint rad) is configs/paper-literal.yaml.
+units: joint_si
+rate_hz: 1000.0                # 1 kHz, the Quanser Q8 hardware clock
+trial_duration_s: 20.0         # T = 20 s (two laps; e_sum's sup is over [0, 20 s]); 10 s is one key away
+iterations: 20                 # trials per set, k = 0..19, theta_0 = 0
+sets:
+  - {name: causal, tau_b_s: 0.0, tau_f_s: 0.0}        # first set: tau_b = tau_f = 0
+  - {name: anticipative, tau_b_s: 0.0, tau_f_s: 1.0}  # second set: tau_b = 0, tau_f = 1 s
+
+controller: {kp: 0.5, kd: 0.5, sigma: 1.0}   # K_P = K_D = 0.5 I [N m/rad], sigma = 1 [rad/s]
+estimator: {rho_nu: 0.5}                      # nu: dirty derivative (13) with rho = 0.5 rad/s
+learning:
+  gamma: 10.0
+  theta_star: auto       # 2 beta + alpha of (7)-(8) from the model and the reference (ailc-hw bounds)
+  v0: 0.0032             # the paper preset's v0 = 0.32 motor rad/s mapped to the joint (/ G)
+  w_estimator: dirty_derivative   # the paper's choice: filter (13) with rho_w
+  rho_w: 0.2
+  smoother_window_s: 0.2
+
+reference:
+  # The paper's ellipse x = X0 (1 - cos 2 pi 0.1 t), y = Y0 sin 2 pi 0.1 t, z = Z0 in a task frame it
+  # does not name. Here the task frame is the mounting-plate frame moved to the start point; Z0 = 70 mm
+  # is absorbed in start_m. (0.40, 0, 0.35) keeps >= 12 deg joint-limit margin (shared/reference/a465.md).
+  start_m: [0.40, 0.0, 0.35]
+  tool_rotation: [[-1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, -1.0]]   # tool pointing down
+  x0_m: 0.10
+  y0_m: 0.15
+  frequency_hz: 0.1
+  ik_seed_deg: [0.0, -24.1, -99.4, 0.0, -56.5, 0.0]
+  limit_margin_deg: 5.0
+  min_singular_value: 0.02
+
+reset:
+  mode: exact            # each simulated trial starts at q_d(0), at rest
+  perturbation_rad: 0.0
+  delta_q: 0.01          # condition (10): max(|qtilde(0)|, |qtilde'(0)|) <= delta_q
+  seed: 0
+
+plant:
+  # torque as commanded: the literal reading commands joint torque
+  amplifier: current
+  substeps: 1
+  encoder_quantisation: true
+  noise_std_rad: 0.0
+  seed: 0
+  disturbance: {kind: none, amplitude_nm: [0, 0, 0, 0, 0, 0], frequency_hz: 0.0}
+  model_error: {mass: 1.0, armature: 1.0, friction: 1.0}
+
+bounds:
+  over: reference        # lambda_max(M), k_c, k_g sampled in a neighbourhood of q_d
+  neighbourhood_rad: 0.1
+  samples: 2000
+  seed: 0

@@ -1,0 +1,144 @@
+"""Bad configs are refused before anything runs, naming the file, the key path, the value and
+what is allowed; nothing is half-loaded."""
+
+import copy
+
+import pytest
+import yaml
+
+from ailc_hw.config import ConfigError
+from ailc_hw.config.experiment import load_experiment
+from ailc_hw.robot import load
+
+from conftest import CONFIGS
+
+ROBOT = yaml.safe_load((CONFIGS / "a465.yaml").read_text())
+PAPER = yaml.safe_load((CONFIGS / "paper.yaml").read_text())
+
+
+def write(tmp_path, name, data):
+    p = tmp_path / name
+    p.write_text(yaml.safe_dump(data))
+    return p
+
+
+def robot_with(tmp_path, edit):
+    data = copy.deepcopy(ROBOT)
+    edit(data)
+    return write(tmp_path, "robot.yaml", data)
+
+
+def test_shipped_configs_load():
+    exp, robot = load_experiment(CONFIGS / "paper.yaml")
+    assert robot.n == 6 and exp.iterations == 20 and exp.units == "motor_volts"
+    exp, _ = load_experiment(CONFIGS / "paper-literal.yaml")
+    assert exp.units == "joint_si"
+
+
+def test_unknown_key(tmp_path):
+    p = robot_with(tmp_path, lambda d: d["friction"].update(stiction=1.0))
+    with pytest.raises(ConfigError) as e:
+        load(p)
+    msg = str(e.value)
+    assert str(p) in msg and "friction.stiction" in msg and "Extra inputs are not permitted" in msg
+
+
+def test_missing_key(tmp_path):
+    p = robot_with(tmp_path, lambda d: d["drive"].pop("gear_ratio"))
+    with pytest.raises(ConfigError) as e:
+        load(p)
+    msg = str(e.value)
+    assert "drive.gear_ratio" in msg and "<missing>" in msg and "Field required" in msg
+    assert "harmonic-drive ratio" in msg  # says what the key is for
+
+
+def test_wrong_type(tmp_path):
+    p = robot_with(tmp_path, lambda d: d["links"][2].update(mass_kg="heavy"))
+    with pytest.raises(ConfigError) as e:
+        load(p)
+    msg = str(e.value)
+    assert "links.2.mass_kg" in msg and "'heavy'" in msg and "valid number" in msg
+
+
+def test_string_number_is_not_coerced(tmp_path):
+    p = robot_with(tmp_path, lambda d: d["friction"].update(coulomb_smoothing_rad_s="0.01"))
+    with pytest.raises(ConfigError, match="friction.coulomb_smoothing_rad_s"):
+        load(p)
+
+
+def test_out_of_range_names_the_range(tmp_path):
+    p = robot_with(tmp_path, lambda d: d["links"][0].update(mass_kg=-3.0))
+    with pytest.raises(ConfigError) as e:
+        load(p)
+    msg = str(e.value)
+    assert "links.0.mass_kg = -3.0" in msg and "gt=0" in msg and "le=200" in msg
+
+
+def test_per_joint_list_length(tmp_path):
+    p = robot_with(tmp_path, lambda d: d["armature_kg_m2"].pop())
+    with pytest.raises(ConfigError, match="armature_kg_m2 has 5 entries, the DH table has 6"):
+        load(p)
+
+
+def test_every_error_is_reported_at_once(tmp_path):
+    def edit(d):
+        d["limits"]["torque_nm"][3] = 0.0
+        d["drive"]["encoder_direction"][0] = 2
+    with pytest.raises(ConfigError) as e:
+        load(robot_with(tmp_path, edit))
+    msg = str(e.value)
+    assert "limits.torque_nm.3" in msg and "drive.encoder_direction.0" in msg
+
+
+def test_experiment_error_names_key_and_robot_is_not_loaded(tmp_path, monkeypatch):
+    data = copy.deepcopy(PAPER)
+    data["controller"]["kp"] = 0.0
+    data["robot"] = str(CONFIGS / "a465.yaml")
+    p = write(tmp_path, "exp.yaml", data)
+    import ailc_hw.robot as robot_module
+
+    calls = []
+    monkeypatch.setattr(robot_module, "load", lambda *a: calls.append(a))
+    with pytest.raises(ConfigError) as e:
+        load_experiment(p)
+    assert "controller.kp = 0.0" in str(e.value) and "gt=0" in str(e.value)
+    assert calls == []  # refused before the robot file was even read
+
+
+def test_override_is_validated_like_the_file():
+    with pytest.raises(ConfigError, match="iterations = 0"):
+        load_experiment(CONFIGS / "paper.yaml", {"iterations": 0})
+
+
+def test_window_must_be_on_the_sample_grid(tmp_path):
+    data = copy.deepcopy(PAPER)
+    data["robot"] = str(CONFIGS / "a465.yaml")
+    data["sets"][1]["tau_f_s"] = 0.0005
+    with pytest.raises(ConfigError, match="sets.1.tau_f_s = 0.0005 is not a whole number"):
+        load_experiment(write(tmp_path, "exp.yaml", data))
+
+
+def test_not_yaml_and_not_a_mapping(tmp_path):
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("a: [1, 2\n")
+    with pytest.raises(ConfigError, match="not valid YAML"):
+        load(bad)
+    bad.write_text("- 1\n- 2\n")
+    with pytest.raises(ConfigError, match="top level must be a mapping"):
+        load(bad)
+
+
+def test_config_reference_documents_every_key():
+    from ailc_hw.docs import config_reference
+
+    doc = config_reference()
+    for key in ("drive.gear_ratio", "friction.coulomb_smoothing_rad_s", "learning.v0",
+                "plant.amplifier", "reference.start_m", "bounds.over"):
+        assert f"`{key}`" in doc, key
+
+
+def test_shipped_config_reference_is_current():
+    from ailc_hw.docs import config_reference
+
+    shipped = (CONFIGS.parent / "docs" / "config-reference.md").read_text()
+    assert shipped.strip() == config_reference().strip(), "run: ailc-hw config-doc > docs/config-reference.md"

@@ -1,0 +1,56 @@
+"""The Section 4 ellipse mapped to joint space, and its checks."""
+
+import numpy as np
+import pytest
+
+from ailc_hw.reference import ReferenceError, ellipse, generate
+
+
+def test_fk_of_q_d_is_the_ellipse(robot, paper_reference):
+    exp, ref = paper_reference
+    for i in range(0, ref.q.shape[0], 25):
+        T = robot.fk(ref.q[i])
+        assert np.allclose(T[:3, 3], ref.x[i], atol=1e-9)
+        assert np.allclose(T[:3, :3], ref.rotation, atol=1e-9)
+    p, _, _ = ellipse(ref.t, exp.reference)
+    # the paper's ellipse: x = X0 (1 - cos), y = Y0 sin, in the task frame at start_m
+    rel = p - np.asarray(exp.reference.start_m)
+    assert np.allclose(((rel[:, 0] - 0.1) / 0.1) ** 2 + (rel[:, 1] / 0.15) ** 2, 1.0)
+    assert np.allclose(rel[:, 2], 0.0)
+
+
+def test_derivatives_agree_with_finite_differences(paper_reference):
+    _, ref = paper_reference
+    dt = ref.dt
+    fd_qd = (ref.q[2:] - ref.q[:-2]) / (2 * dt)
+    fd_qdd = (ref.qd[2:] - ref.qd[:-2]) / (2 * dt)
+    assert np.abs(fd_qd - ref.qd[1:-1]).max() < 1e-6
+    assert np.abs(fd_qdd - ref.qdd[1:-1]).max() < 1e-6
+    assert np.abs(ref.qd).max() > 0.05  # not a trivially still reference
+
+
+def test_reference_respects_checks(robot, paper_reference):
+    _, ref = paper_reference
+    assert ref.min_singular_value > 0.05
+    assert np.degrees(ref.min_limit_margin_rad) > 10
+
+
+def test_reference_too_close_to_limits_is_refused(robot, paper_reference):
+    exp, _ = paper_reference
+    cfg = exp.reference.model_copy(update={"limit_margin_deg": 30.0})
+    with pytest.raises(ReferenceError, match="joint 3 comes within .* of its limit"):
+        generate(robot, cfg, 1e-2, 10.0)
+
+
+def test_reference_too_fast_is_refused(robot, paper_reference):
+    exp, _ = paper_reference
+    cfg = exp.reference.model_copy(update={"frequency_hz": 2.0})
+    with pytest.raises(ReferenceError, match="speed .* exceeds"):
+        generate(robot, cfg, 1e-3, 0.5)
+
+
+def test_near_singular_reference_is_refused(robot, paper_reference):
+    exp, _ = paper_reference
+    cfg = exp.reference.model_copy(update={"min_singular_value": 0.5})
+    with pytest.raises(ReferenceError, match="smallest Jacobian singular value"):
+        generate(robot, cfg, 1e-2, 10.0)
