@@ -45,6 +45,19 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--pacing", choices=["none", "realtime"], default=None,
                      help="none: as fast as possible (sim default); realtime: 1/rate deadlines")
     run.add_argument("--quiet", action="store_true", help="print only the final tables")
+    run.add_argument("--dry-run", action="store_true", dest="dry_run",
+                     help="read-only: read encoders, compute, supervise; never enable or write torque")
+    run.add_argument("--yes", action="store_true",
+                     help="do not ask before the first enable of a non-sim backend")
+    run.add_argument("--reset", choices=["exact", "perturbed", "move"], default=None,
+                     help="between trials (overrides reset.mode); move = return-to-start move")
+    run.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="set_keys",
+                     help="override any experiment key, e.g. --set reset.delta_q=0.5 (VALUE is YAML;"
+                     " validated like the file; repeatable)")
+    run.add_argument("--inject", action="append", default=[], metavar="SPEC",
+                     help="sim fault KIND:TRIAL:CYCLE[:DURATION[:JOINT[:VALUE]]], KIND one of "
+                     "slow_cycle, read_timeout, nan_encoder, stuck_encoder, saturation_storm, "
+                     "encoder_jump (repeatable)")
     b = sub.add_parser("bounds", help="the bounds (7)-(8) and the sampled-loop gain check")
     _add_common(b)
     sub.add_parser("config-doc", help="print the key-by-key configuration reference (Markdown)")
@@ -52,7 +65,23 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _overrides(args) -> dict:
+    import yaml
+
     o = {}
+    for item in getattr(args, "set_keys", None) or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"--set {item!r}: expected KEY=VALUE, e.g. --set learning.v0=0.3")
+        o[key.strip()] = yaml.safe_load(value)
+    if getattr(args, "reset", None):
+        o["reset.mode"] = args.reset
+    if getattr(args, "inject", None):
+        from sim_backend.faults import parse_inject
+
+        try:
+            o["plant.faults"] = [parse_inject(s) for s in args.inject]
+        except ValueError as exc:
+            raise ConfigError(str(exc)) from None
     if getattr(args, "iterations", None) is not None:
         o["iterations"] = args.iterations
     if getattr(args, "duration", None) is not None:
@@ -97,15 +126,23 @@ def cmd_run(args, out) -> int:
         sets = [first.model_copy(update={"name": f"tau_f_{args.tau_f:g}", "tau_f_s": args.tau_f})]
     for w in gains.warnings(theta_star):
         out.print(f"[yellow]warning:[/] theta* {w}")
+    from .hal import ReadonlyBackend
     from sim_backend import SimBackend
 
     backend = SimBackend(robot, exp.plant, 1.0 / exp.rate_hz)
+    if args.dry_run:
+        backend = ReadonlyBackend(backend)
+        out.print("dry run: encoders are read and the cycle computed; no torque is ever written")
+    elif not confirm_enable(backend.name, args.yes):
+        out.print("not confirmed: nothing was enabled")
+        return 5
     out_dir = args.out or Path("runs") / time.strftime("%Y%m%d-%H%M%S")
     live = LiveReport(out, quiet=args.quiet)
-    session = Session(exp, robot, backend, ref, units, theta_star, out_dir,
-                      pacing=args.pacing or "none", report=live,
+    pacing = args.pacing or "none"
+    session = Session(exp, robot, backend, ref, units, theta_star, out_dir, pacing=pacing,
+                      report=live, harden_realtime=pacing != "none",
                       extra_summary={"backend": args.backend, "config_file": str(args.config),
-                                     "bounds": bounds.as_dict()})
+                                     "dry_run": bool(args.dry_run), "bounds": bounds.as_dict()})
     out.print(f"ailc-hw: {args.config.name}, {len(sets)} set(s) x {exp.iterations} trials x "
               f"{exp.trial_duration_s:g} s at {exp.rate_hz:g} Hz, theta* = {theta_star:.4g} "
               f"({exp.units}), backend {args.backend}, out {out_dir}")
@@ -115,7 +152,23 @@ def cmd_run(args, out) -> int:
     if len(summary["sets"]) > 1:
         print_comparison(out, summary["sets"])
     out.print(f"summary: {out_dir / 'summary.json'}")
-    return 0
+    ended = summary["ended"]
+    if ended == "completed":
+        return 0
+    out.print(f"[red]session ended early:[/] {ended} (torque zero, backend disabled)")
+    cause = summary.get("end_cause") or {}
+    return {"SIGINT": 130, "SIGTERM": 143}.get(cause.get("signal"), 130 if "Keyboard" in ended else 4)
+
+
+def confirm_enable(backend_name: str, yes: bool, ask=input) -> bool:
+    """A real arm is enabled only after an explicit yes (--yes, or typing 'yes' at a terminal)."""
+    if backend_name == "sim" or yes:
+        return True
+    if not sys.stdin.isatty():
+        print(f"ailc-hw: backend {backend_name} would move a real arm: pass --yes to confirm",
+              file=sys.stderr)
+        return False
+    return ask(f"Enable the drives of {backend_name} and move the arm? type 'yes': ").strip() == "yes"
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -62,18 +62,22 @@ class DirtyDerivative:
 
 
 @njit(cache=True)
-def _filter_record(record, a, c, rho, out):
+def _filter_record(record, a, c, rho, output_zero_start, out):
     state = np.zeros(2 * record.shape[1])
+    if output_zero_start:
+        state[:record.shape[1]] = record[0]
     for i in range(record.shape[0]):
         dirty_derivative_step(state, record[i], a, c, rho, i == 0, out[i])
 
 
-def dirty_derivative_offline(record: np.ndarray, rho: float, dt: float) -> np.ndarray:
-    """The paper's w: the filter (13) with rho_w run over a whole trial's qbar, zero initial state."""
+def dirty_derivative_offline(record: np.ndarray, rho: float, dt: float,
+                             output_zero_start: bool = False) -> np.ndarray:
+    """The paper's w: the filter (13) with rho_w run over a whole trial's qbar. Initial state
+    x(0) = 0, or x(0) = record[0] with output_zero_start (then w(0) = 0, as (14) states)."""
     record = np.ascontiguousarray(record, float)
     out = np.empty_like(record)
     a, c = filter_coefficients(rho, dt)
-    _filter_record(record, a, c, float(rho), out)
+    _filter_record(record, a, c, float(rho), output_zero_start, out)
     return out
 
 

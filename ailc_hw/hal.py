@@ -133,3 +133,42 @@ class Backend(ABC):
 
     def __exit__(self, *exc) -> None:
         self.close()
+
+
+class ReadonlyBackend(Backend):
+    """Dry run: the inner backend is opened and read, never enabled and never written. The loop,
+    the controller and the supervisor run unchanged; the commands they would have sent are kept in
+    would_command (last) and counted."""
+
+    def __init__(self, inner: Backend):
+        super().__init__(inner.n_joints)
+        self.inner = inner
+        self.name = f"{inner.name} (read-only)"
+        self.hardware_paced = inner.hardware_paced
+        self.counts = inner.counts
+        self.would_command = np.zeros(inner.n_joints)
+        self.writes_suppressed = 0
+
+    def _open(self) -> None:
+        self.inner.open()
+
+    def _enable(self) -> None:
+        pass  # never enable the drives
+
+    def _read(self, q_out: np.ndarray) -> float:
+        return self.inner.read_encoders(q_out)
+
+    def _write(self, tau: np.ndarray) -> None:
+        self.would_command[:] = tau
+        self.writes_suppressed += 1
+
+    def _disable(self) -> None:
+        self.inner.disable()
+
+    def _close(self) -> None:
+        self.inner.close()
+
+    def __getattr__(self, name):  # simulation-only controls (set_state, start_trial, ...)
+        if name == "inner":
+            raise AttributeError(name)
+        return getattr(self.inner, name)

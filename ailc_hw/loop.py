@@ -35,6 +35,7 @@ class TrialTiming:
     ran: np.ndarray
     misses: int = 0
     cycles: int = 0
+    last_slot: int = 0
 
     @classmethod
     def allocate(cls, slots: int) -> "TrialTiming":
@@ -47,6 +48,7 @@ class TrialTiming:
         self.ran[:] = False
         self.misses = 0
         self.cycles = 0
+        self.last_slot = 0
 
     def statistics(self) -> dict:
         """p50 / p99 / p99.9 / max of lateness and cycle time (read + compute + write) in us."""
@@ -68,13 +70,32 @@ class TrialTiming:
         return out
 
 
-def run_cycles(backend, cycle, slots: int, period_s: float, pacing: str, timing: TrialTiming,
-               q: np.ndarray, tau: np.ndarray, spin_us: float = 200.0, stop=None) -> int:
-    """Run slots 0..slots-1: read_encoders(q) -> cycle(i, q, tau) -> write_torques(tau).
+@dataclass(frozen=True)
+class DeadlinePolicy:
+    """Abort a trial (as a timing fault, like a trip) beyond these limits."""
 
-    cycle(i, q, tau) fills tau and returns 0 to go on, or a non-zero code to end the trial after
-    this cycle's write (a trip writes zero torque itself). ``stop`` is an optional one-element
-    array set non-zero from outside (a signal handler) to end the loop. Returns the last code."""
+    max_consecutive_misses: int = 1_000_000_000
+    max_miss_ratio: float = 1.0
+    window_slots: int = 1000
+
+    @classmethod
+    def from_config(cls, cfg, rate_hz: float) -> "DeadlinePolicy":
+        return cls(cfg.max_consecutive_misses, cfg.max_miss_ratio,
+                   max(1, int(round(cfg.miss_ratio_window_s * rate_hz))))
+
+
+def run_cycles(backend, cycle, slots: int, period_s: float, pacing: str, timing: TrialTiming,
+               q: np.ndarray, tau: np.ndarray, spin_us: float = 200.0, stop=None,
+               policy: DeadlinePolicy = DeadlinePolicy()) -> int:
+    """Run slots 0..slots-1: t = read_encoders(q) -> cycle(i, t, q, tau) -> write_torques(tau).
+
+    cycle fills tau and returns 0 to go on, or a trip code: the supervisor has zeroed tau, the loop
+    writes that zero and ends. A read timeout and the deadline policy end the trial the same way
+    (zero written, code returned). ``stop`` is a one-element array a signal handler sets non-zero.
+    Returns the code; timing.last_slot is the slot of the last cycle run."""
+    from .hal import HALTimeout
+    from .safety import TRIP_READ_TIMEOUT, TRIP_TIMING
+
     if pacing not in PACINGS:
         raise ValueError(f"pacing must be one of {PACINGS}")
     clock = time.perf_counter_ns
@@ -85,11 +106,15 @@ def run_cycles(backend, cycle, slots: int, period_s: float, pacing: str, timing:
     read, write = backend.read_encoders, backend.write_torques
     start_ns, lateness, read_ns = timing.start_ns, timing.lateness_ns, timing.read_ns
     compute_ns, write_ns, ran = timing.compute_ns, timing.write_ns, timing.ran
+    max_consec, max_ratio, window = (policy.max_consecutive_misses, policy.max_miss_ratio,
+                                     policy.window_slots)
     t0 = clock() + (period if paced else 0)
     i = 0
     code = 0
     cycles = 0
     misses = 0
+    consecutive = 0
+    last = 0
     while i < slots:
         deadline = t0 + i * period
         if paced:
@@ -99,9 +124,16 @@ def run_cycles(backend, cycle, slots: int, period_s: float, pacing: str, timing:
             while clock() < deadline:
                 pass
         a = clock()
-        read(q)
+        try:
+            t = read(q)
+        except HALTimeout:
+            tau[:] = 0.0
+            write(tau)
+            code = TRIP_READ_TIMEOUT
+            last = i
+            break
         b = clock()
-        code = cycle(i, q, tau)
+        code = cycle(i, t, q, tau)
         c = clock()
         write(tau)
         d = clock()
@@ -112,15 +144,25 @@ def run_cycles(backend, cycle, slots: int, period_s: float, pacing: str, timing:
         write_ns[i] = d - c
         ran[i] = True
         cycles += 1
+        last = i
         if code or (stop is not None and stop[0]):
             break
         i += 1
         if paced:
             overrun = d - (t0 + i * period)
             if overrun > 0:  # the next deadline has passed: skip the slots it took, keep the phase
-                skipped = overrun // period + 1
-                misses += int(skipped)
-                i += int(skipped)
+                skipped = int(overrun // period + 1)
+                misses += skipped
+                consecutive += skipped
+                i += skipped
+            else:
+                consecutive = 0
+            if consecutive >= max_consec or (i >= window and misses > max_ratio * i):
+                tau[:] = 0.0
+                write(tau)
+                code = TRIP_TIMING
+                break
     timing.cycles = cycles
     timing.misses = misses
+    timing.last_slot = last
     return code

@@ -18,6 +18,8 @@ class LiveReport:
             return
         if kind == "set":
             self.console.print(f"set {kw['set']}: tau_b = {kw['tau_b']:g} s, tau_f = {kw['tau_f']:g} s")
+        elif kind == "trip":
+            self.console.print(f"  k={kw['k']:>3}  [red]{kw['trip']}[/]")
         elif kind == "iteration":
             r = kw["record"]
             self.console.print(
@@ -33,6 +35,11 @@ def print_set_table(console, s: dict) -> None:
                 "cycle p50 [us]"):
         t.add_column(col, justify="right")
     for r in s["iterations"]:
+        if "tripped" in r:
+            t.add_row(str(r["k"]), "tripped", r["tripped"]["reason"], r["law"],
+                      f"{r['theta_max']:.4g}", str(r["deadline_misses"]), str(r["torque_clamps"]),
+                      f"{r.get('cycle_us_p50', float('nan')):.1f}")
+            continue
         t.add_row(str(r["k"]), f"{r['e_sum']:.5f}", f"{r['sup_w']:.4f}", r["law"],
                   f"{r['theta_max']:.4g}", str(r["deadline_misses"]), str(r["torque_clamps"]),
                   f"{r.get('cycle_us_p50', float('nan')):.1f}")
@@ -48,7 +55,8 @@ def print_comparison(console, sets: list[dict]) -> None:
         t.add_column("ratio", justify="right")
     depth = max(len(s["iterations"]) for s in sets)
     for k in range(depth):
-        vals = [s["iterations"][k]["e_sum"] if k < len(s["iterations"]) else np.nan for s in sets]
+        vals = [s["iterations"][k].get("e_sum", np.nan) if k < len(s["iterations"]) else np.nan
+                for s in sets]
         row = [str(k)] + [f"{v:.5f}" for v in vals]
         if len(sets) == 2:
             row.append(f"{vals[1] / vals[0]:.3f}")

@@ -4,12 +4,17 @@ knows the iteration index k.
 Numbering: trial k runs with theta_k (theta_0 = 0), k = 0..K-1. After trial k the off-line w_k
 gives theta_{k+1} by the law C_{k+1} of rule (9). The "law" of iteration k is C_k, the law that
 produced theta_k ("-" for k = 0).
+
+Every way out (end, trip, deadline abort, exception, Ctrl-C, SIGTERM) closes the backend, which
+writes zero torque and disables it, and summary.json and session.log say why. theta_{k+1} is on
+disk as soon as trial k is learned from.
 """
 
 from __future__ import annotations
 
-import json
-import os
+import logging
+import signal
+import threading
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -19,44 +24,33 @@ import numpy as np
 from . import learning
 from .config.experiment import ExperimentConfig, TrialSet
 from .estimators import dirty_derivative_offline, smoother_derivative
-from .loop import TrialTiming, run_cycles
+from .loop import DeadlinePolicy, TrialTiming, run_cycles
+from .persist import atomic_write_json, save_theta
+from .realtime import gc_frozen, harden, scheduler_name
 from .reference import JointReference
+from .reset_move import SETTLED, ReturnMove
 from .robot import Robot
+from .safety import TRIP_SETTLE_TIMEOUT, TRIP_TIMING, Supervisor, Trip
 from .trial import TrialController, fill_skipped
 from .units import ControllerUnits
+
+log = logging.getLogger("ailc_hw.session")
 
 
 class ResetConditionError(RuntimeError):
     """Condition (10) does not hold at the start of a trial: the trial is refused."""
 
 
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+class TripError(RuntimeError):
+    def __init__(self, trip: Trip):
+        super().__init__(str(trip))
+        self.trip = trip
 
 
-def atomic_write_json(path: Path, obj) -> None:
-    atomic_write_bytes(path, (json.dumps(obj, indent=1, default=_json_default) + "\n").encode())
-
-
-def _json_default(o):
-    if isinstance(o, np.ndarray):
-        return o.tolist()
-    if isinstance(o, (np.floating, np.integer, np.bool_)):
-        return o.item()
-    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
-
-
-def save_theta(path: Path, theta: np.ndarray) -> None:
-    import io
-
-    buf = io.BytesIO()
-    np.save(buf, theta)
-    atomic_write_bytes(path, buf.getvalue())
+class Interrupted(Exception):
+    def __init__(self, signum: int):
+        self.signum = signum
+        super().__init__(f"interrupted by {signal.Signals(signum).name}")
 
 
 def e_sum(q_tilde: np.ndarray) -> float:
@@ -64,8 +58,8 @@ def e_sum(q_tilde: np.ndarray) -> float:
     return float(np.max(np.sum(np.abs(q_tilde), axis=1)))
 
 
-def reset_condition(q_tilde0: np.ndarray, q_tilde_dot0: np.ndarray, delta_q: float) -> float:
-    """Left side of (10): max(|qtilde(0)|, |qtilde'(0)|); the trial may start if <= delta_q."""
+def reset_condition(q_tilde0: np.ndarray, q_tilde_dot0: np.ndarray) -> float:
+    """Left side of (10): max(|qtilde(0)|, |qtilde'(0)|); a trial may start if <= delta_q."""
     return max(float(np.linalg.norm(q_tilde0)), float(np.linalg.norm(q_tilde_dot0)))
 
 
@@ -76,11 +70,13 @@ class SetResult:
     tau_f: float
     iterations: list = field(default_factory=list)
     frozen_at: int | None = None  # first k whose theta was produced by L2
+    trips: list = field(default_factory=list)
     ended: str = "running"
 
     def as_dict(self) -> dict:
         return {"name": self.name, "tau_b": self.tau_b, "tau_f": self.tau_f,
-                "frozen_at": self.frozen_at, "ended": self.ended, "iterations": self.iterations}
+                "frozen_at": self.frozen_at, "ended": self.ended, "trips": self.trips,
+                "iterations": self.iterations}
 
 
 class Session:
@@ -88,7 +84,7 @@ class Session:
 
     def __init__(self, exp: ExperimentConfig, robot: Robot, backend, ref: JointReference,
                  units: ControllerUnits, theta_star: float, out_dir: Path, pacing: str = "none",
-                 report=None, extra_summary: dict | None = None):
+                 report=None, extra_summary: dict | None = None, harden_realtime: bool = False):
         self.exp, self.robot, self.backend, self.ref, self.units = exp, robot, backend, ref, units
         self.theta_star = float(theta_star)
         self.out_dir = Path(out_dir)
@@ -96,50 +92,91 @@ class Session:
         self.report = report or (lambda kind, **kw: None)
         self.dt = 1.0 / exp.rate_hz
         self.sets: list[SetResult] = []
-        self.ended = "running"
+        self.ended = "not started"
+        self.end_cause: dict | None = None
+        self.realtime_messages: list[str] = []
+        self.backend_final: dict | None = None
+        self.harden_realtime = harden_realtime
         self.summary_extra = extra_summary or {}
+        self.stop = np.zeros(1, np.int64)  # set by the signal handlers, read by the loop
+        self.policy = DeadlinePolicy.from_config(exp.safety, exp.rate_hz)
+        self.supervisor = Supervisor(robot, self.dt)
+        self.move = ReturnMove(robot, exp.reset, self.supervisor, self.dt)
         self._rng = np.random.default_rng(exp.reset.seed)
         self.out_dir.mkdir(parents=True, exist_ok=True)
+        self._check_reset_feasible()
+
+    def _check_reset_feasible(self) -> None:
+        r = self.exp.reset
+        start_speed = float(np.linalg.norm(self.ref.qd[0]))
+        if r.mode == "move" and r.delta_q < start_speed:
+            raise ResetConditionError(
+                f"reset.mode = move ends at rest, so |qtilde'(0)| = |q_d'(0)| = {start_speed:.4g} "
+                f"and (10) needs reset.delta_q >= {start_speed:.4g} (it is {r.delta_q}); raise "
+                "reset.delta_q or start the reference at rest")
 
     # --- persistence --------------------------------------------------------------------------------
     def summary(self) -> dict:
-        return {"ended": self.ended, "theta_star": self.theta_star, "units": self.exp.units,
-                "dt": self.dt, "sets": [s.as_dict() for s in self.sets],
+        return {"ended": self.ended, "end_cause": self.end_cause, "theta_star": self.theta_star,
+                "units": self.exp.units, "dt": self.dt, "pacing": self.pacing,
+                "realtime": self.realtime_messages, "backend_final": self.backend_final,
+                "sets": [s.as_dict() for s in self.sets],
                 **self.summary_extra, "config": self.exp.model_dump()}
 
     def write_summary(self) -> None:
         atomic_write_json(self.out_dir / "summary.json", self.summary())
 
-    # --- one trial ----------------------------------------------------------------------------------
-    def _start_state(self) -> tuple[np.ndarray, np.ndarray]:
+    # --- between trials -----------------------------------------------------------------------------
+    def _check_stop(self) -> None:
+        if self.stop[0]:
+            raise Interrupted(int(self.stop[0]))
+
+    def _place(self, k: int, q: np.ndarray) -> np.ndarray:
+        """Simulator resets: put the arm on the reference (exact) or near it (perturbed)."""
         q0 = self.ref.q[0].copy()
         qd0 = self.ref.qd[0].copy()
         r = self.exp.reset
         if r.mode == "perturbed" and r.perturbation_rad > 0:
             d = self._rng.normal(size=q0.shape)
             q0 += d / np.linalg.norm(d) * r.perturbation_rad * self._rng.uniform() ** (1 / q0.size)
-        return q0, qd0
-
-    def _reset(self, k: int, q_meas: np.ndarray) -> None:
-        q0, qd0 = self._start_state()
+        if not hasattr(self.backend, "set_state"):
+            raise ResetConditionError(f"reset.mode = {r.mode} needs a simulator; use reset.mode = "
+                                      "move on this backend")
         self.backend.set_state(q0, qd0)
-        if hasattr(self.backend, "prepare_noise"):
-            self.backend.prepare_noise(self.ref.q.shape[0])
-        self.backend.read_encoders(q_meas)
-        # the simulated start velocity is placed exactly; a real backend measures it (reset move)
-        lhs = reset_condition(self.ref.q[0] - q_meas, self.ref.qd[0] - qd0, self.exp.reset.delta_q)
-        if lhs > self.exp.reset.delta_q:
-            raise ResetConditionError(
-                f"trial k={k} refused: condition (10) max(|qtilde(0)|, |qtilde'(0)|) = {lhs:.4g} "
-                f"> delta_q = {self.exp.reset.delta_q} (reset.delta_q); bring the arm closer to "
-                f"q_d(0) or relax reset.delta_q")
+        self.backend.read_encoders(q)
+        return qd0
+
+    def _return_move(self, k: int, q: np.ndarray, tau: np.ndarray, timing: TrialTiming) -> np.ndarray:
+        """Move back to q_d(0) and settle, under the supervisor; returns the estimated q'(0)."""
+        self.backend.read_encoders(q)
+        slots = self.move.plan_from(q.copy(), self.ref.q[0])
+        move_timing = TrialTiming.allocate(slots)
+        self.supervisor.arm(self.backend.last_command)
+        with gc_frozen(self.exp.realtime.freeze_gc):
+            code = run_cycles(self.backend, self.move.cycle, slots, self.dt, self.pacing,
+                              move_timing, q, tau, self.exp.realtime.spin_us, self.stop, self.policy)
+        self._check_stop()
+        if code == SETTLED:
+            log.info("trial k=%d: return move %.2f s, settled after %d cycles, peak speed %s rad/s",
+                     k, self.move.T, move_timing.cycles, np.round(self.move.peak_speed, 3))
+            return self.move.vel.copy()
+        if code == 0:
+            code = TRIP_SETTLE_TIMEOUT
+            self.supervisor.info[:2] = (0, self.exp.reset.settle_timeout_s)
+        raise TripError(self._trip(code, move_timing, "reset move"))
+
+    def _trip(self, code: int, timing: TrialTiming, phase: str) -> Trip:
+        if code == TRIP_TIMING:
+            self.supervisor.info[:2] = (0, timing.misses)
+        return self.supervisor.trip(code, timing.last_slot, phase)
 
     def _estimate_w(self, qbar: np.ndarray) -> np.ndarray:
         lcfg = self.exp.learning
         if lcfg.w_estimator == "dirty_derivative":
-            return dirty_derivative_offline(qbar, lcfg.rho_w, self.dt)
+            return dirty_derivative_offline(qbar, lcfg.rho_w, self.dt, output_zero_start=True)
         return smoother_derivative(qbar, self.dt, lcfg.smoother_window_s)
 
+    # --- one set ------------------------------------------------------------------------------------
     def run_set(self, tset: TrialSet) -> SetResult:
         exp = self.exp
         c, lcfg = exp.controller, exp.learning
@@ -147,8 +184,8 @@ class Session:
         self.sets.append(res)
         set_dir = self.out_dir / tset.name
         set_dir.mkdir(parents=True, exist_ok=True)
-        ctl = TrialController(self.ref.q, self.units, c.kp, c.kd, c.sigma, exp.estimator.rho_nu,
-                              self.dt)
+        ctl = TrialController(self.ref.q, self.ref.qd, self.units, c.kp, c.kd, c.sigma,
+                              exp.estimator.rho_nu, self.dt, self.supervisor)
         timing = TrialTiming.allocate(ctl.slots)
         q = np.zeros(self.robot.n)
         tau = np.zeros(self.robot.n)
@@ -157,19 +194,50 @@ class Session:
         sup_w_history: list[float] = []
         law = "-"
         for k in range(exp.iterations):
-            self._reset(k, q)
-            ctl.begin(theta, q)
+            self._check_stop()
+            if hasattr(self.backend, "start_trial"):
+                self.backend.start_trial(k, ctl.slots)
+            if exp.reset.mode == "move":
+                self.backend.enable()
+                qd0 = self._return_move(k, q, tau, timing)
+            else:
+                qd0 = self._place(k, q)
+            lhs = reset_condition(self.ref.q[0] - q, self.ref.qd[0] - qd0)
+            if lhs > exp.reset.delta_q:
+                raise ResetConditionError(
+                    f"trial k={k} refused: condition (10) max(|qtilde(0)|, |qtilde'(0)|) = {lhs:.4g}"
+                    f" > delta_q = {exp.reset.delta_q} (reset.delta_q); bring the arm closer to "
+                    "q_d(0) or relax reset.delta_q")
+            if exp.reset.mode != "move":
+                self.backend.enable()
+            ctl.begin(theta, self.backend.last_command)
             timing.reset()
-            self.backend.enable()
+            log.info("set %s trial k=%d: start, condition (10) %.3g <= %.3g", tset.name, k, lhs,
+                     exp.reset.delta_q)
             wall = time.perf_counter()
             try:
-                code = run_cycles(self.backend, ctl.cycle, ctl.slots, self.dt, self.pacing, timing,
-                                  q, tau)
+                with gc_frozen(exp.realtime.freeze_gc):
+                    code = run_cycles(self.backend, ctl.cycle, ctl.slots, self.dt, self.pacing,
+                                      timing, q, tau, exp.realtime.spin_us, self.stop, self.policy)
             finally:
                 self.backend.disable()
             wall = time.perf_counter() - wall
+            self._check_stop()
+            stats = {"cycles": timing.cycles, "deadline_misses": timing.misses,
+                     "supervisor_clamps": self.supervisor.clamps,
+                     "torque_clamps": int(getattr(self.backend, "clamp_count", 0)),
+                     "wall_s": round(wall, 4), **timing.statistics()}
             if code:
-                raise RuntimeError(f"trial k={k} ended with code {code}")
+                trip = self._trip(code, timing, "trial")
+                log.error("set %s trial k=%d: %s", tset.name, k, trip)
+                res.trips.append({"k": k, **trip.as_dict()})
+                res.iterations.append({"k": k, "tripped": trip.as_dict(), "law": law,
+                                       "theta_max": float(theta.max()), **stats})
+                self.write_summary()
+                self.report("trip", set=tset.name, k=k, trip=trip)
+                if not exp.safety.continue_after_trip:
+                    raise TripError(trip)
+                continue  # theta_k stays: nothing is learned from a tripped trial
             # --- between trials: measure, learn, persist -----------------------------------------
             q_log = fill_skipped(ctl.q_log, timing.ran)
             qbar = fill_skipped(ctl.qbar_log, timing.ran)
@@ -181,9 +249,7 @@ class Session:
             record = {"k": k, "e_sum": e_sum(q_tilde),
                       "sup_qtilde": np.max(np.abs(q_tilde), axis=0).tolist(),
                       "sup_qtilde_dot": np.max(np.abs(q_tilde_dot), axis=0).tolist(),
-                      "sup_w": sup_w, "law": law, "theta_max": float(theta.max()),
-                      "torque_clamps": int(getattr(self.backend, "clamp_count", 0)),
-                      "wall_s": round(wall, 4), **timing.statistics()}
+                      "sup_w": sup_w, "law": law, "theta_max": float(theta.max()), **stats}
             res.iterations.append(record)
             next_law = learning.choose_law(sup_w_history, lcfg.v0)
             if next_law == learning.L1:
@@ -199,25 +265,78 @@ class Session:
                 "k_next": k + 1, "law_next": next_law, "sup_w_history": sup_w_history,
                 "theta_file": f"theta_{k + 1:02d}.npy", "theta_star": self.theta_star})
             self.write_summary()
+            log.info("set %s trial k=%d: e_sum %.6g, sup|w| %.4g, next law %s", tset.name, k,
+                     record["e_sum"], sup_w, next_law)
             self.report("iteration", set=tset.name, record=record)
         res.ended = "completed"
         return res
 
+    # --- the whole session --------------------------------------------------------------------------
     def run(self, sets=None) -> dict:
-        """Run every set; whatever ends the session, the backend is closed (zero torque, disabled)
-        and summary.json says why."""
+        """Run every set. A trip or an interruption ends the session and is returned in the
+        summary; any other exception is recorded and re-raised. Either way the backend is closed
+        (zero torque, disabled) first."""
+        handler = logging.FileHandler(self.out_dir / "session.log")
+        handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s"))
+        log.addHandler(handler)
+        log.setLevel(logging.INFO)
+        old_handlers = self._install_signal_handlers()
         try:
+            if self.harden_realtime:
+                self.realtime_messages = harden(self.exp.realtime)
+                for m in self.realtime_messages:
+                    log.info("realtime: %s", m)
+            log.info("session start: backend %s, pacing %s, scheduler %s", self.backend.name,
+                     self.pacing, scheduler_name())
+            self.ended = "running"
             self.backend.open()
+            if self.exp.reset.mode == "move" and hasattr(self.backend, "set_state"):
+                # the simulated arm starts off the reference, at rest: the first move is real
+                q0 = self.ref.q[0] + self._rng.uniform(-1, 1, self.robot.n) * \
+                    self.exp.reset.perturbation_rad
+                self.backend.set_state(q0, np.zeros(self.robot.n))
             for tset in sets or self.exp.sets:
                 self.report("set", set=tset.name, tau_b=tset.tau_b_s, tau_f=tset.tau_f_s)
                 self.run_set(tset)
             self.ended = "completed"
-        except BaseException as exc:  # noqa: BLE001 - recorded, then re-raised
-            self.ended = f"{type(exc).__name__}: {exc}"
-            if self.sets and self.sets[-1].ended == "running":
-                self.sets[-1].ended = self.ended
+        except TripError as exc:
+            self._record_end(str(exc.trip), exc.trip.as_dict())
+        except Interrupted as exc:
+            self._record_end(str(exc), {"reason": "signal", "signal": signal.Signals(exc.signum).name})
+        except KeyboardInterrupt:
+            self._record_end("interrupted by KeyboardInterrupt", {"reason": "KeyboardInterrupt"})
+        except BaseException as exc:
+            self._record_end(f"{type(exc).__name__}: {exc}", {"reason": "exception",
+                                                              "type": type(exc).__name__})
             raise
         finally:
             self.backend.close()
+            self.backend_final = {"state": self.backend.state.value,
+                                  "last_command": self.backend.last_command.tolist()}
+            self._restore_signal_handlers(old_handlers)
+            log.info("session end: %s; backend closed with zero torque", self.ended)
             self.write_summary()
+            log.removeHandler(handler)
+            handler.close()
         return self.summary()
+
+    def _record_end(self, text: str, cause: dict) -> None:
+        self.ended = text
+        self.end_cause = cause
+        if self.sets and self.sets[-1].ended == "running":
+            self.sets[-1].ended = text
+        log.error("session ends: %s", text)
+
+    def _install_signal_handlers(self):
+        if threading.current_thread() is not threading.main_thread():
+            return None
+
+        def on_signal(signum, frame):  # the loop sees the flag within one cycle
+            self.stop[0] = signum
+
+        return {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+
+    @staticmethod
+    def _restore_signal_handlers(old) -> None:
+        for s, h in (old or {}).items():
+            signal.signal(s, h)

@@ -8,34 +8,44 @@ from numba import njit
 
 from .control import torque_into
 from .estimators import dirty_derivative_step, filter_coefficients
+from .safety import Supervisor, supervise
 from .units import ControllerUnits
 
 
 @njit(cache=True)
-def control_cycle(i, q, q_d, pos_scale, torque_scale, filt, fa, fc, rho, kp, kd, sigma, theta,
-                  q_log, qbar_log, nu_log, tau_log, tau_out):
-    """Cycle i: measured error (2) in controller units, nu by (13)-(14), tau by (3) -> joint N m."""
+def control_cycle(i, t, q, q_d, qd_d, pos_scale, torque_scale, filt, fa, fc, rho, kp, kd, sigma,
+                  theta, q_log, qbar_log, nu_log, tau_log, tau_out, limits, sstate, sparams, sinfo,
+                  slast):
+    """Cycle i: measured error (2) in controller units, nu by (13)-(14), tau by (3) -> joint N m,
+    then the supervisor. Returns 0 or a trip code (tau_out then zero)."""
     n = q.shape[0]
     qbar = qbar_log[i]
     nu = nu_log[i]
     for j in range(n):
         q_log[i, j] = q[j]
         qbar[j] = (q_d[i, j] - q[j]) * pos_scale[j]
+    if i == 0:  # the paper's initial condition nu(0) = 0: filter state seeded with qbar(0)
+        for j in range(n):
+            filt[j] = qbar[j]
     dirty_derivative_step(filt, qbar, fa, fc, rho, i == 0, nu)
     u = tau_log[i]
     torque_into(qbar, nu, theta[i], kp, kd, sigma, u)
     for j in range(n):
         u[j] *= torque_scale[j]
         tau_out[j] = u[j]
-    return 0
+    code = supervise(q, t, q_d[i], qd_d[i], tau_out, limits, sstate, sparams, sinfo, slast)
+    for j in range(n):
+        u[j] = tau_out[j]  # log what is written (clamped, or zero after a trip)
+    return code
 
 
 class TrialController:
     """Buffers and gains of the trial cycle; reused across trials (allocated once per set)."""
 
-    def __init__(self, q_d: np.ndarray, units: ControllerUnits, kp: float, kd: float,
-                 sigma: float, rho_nu: float, dt: float):
+    def __init__(self, q_d: np.ndarray, qd_d: np.ndarray, units: ControllerUnits, kp: float,
+                 kd: float, sigma: float, rho_nu: float, dt: float, supervisor: Supervisor):
         self.q_d = np.ascontiguousarray(q_d)
+        self.qd_d = np.ascontiguousarray(qd_d)
         slots, n = q_d.shape
         self.slots = slots
         self.units = units
@@ -52,19 +62,23 @@ class TrialController:
         self.tau_log = np.zeros((slots, n))
         self._ps = np.ascontiguousarray(units.position_scale, float)
         self._ts = np.ascontiguousarray(units.torque_scale, float)
+        self.sup = supervisor
 
-    def begin(self, theta: np.ndarray, q0: np.ndarray) -> None:
-        """Arm a trial: theta_k on the grid, records cleared, filter at the zero initial state of
-        (14) (nu(0) = 0 for an exact start, where qbar(0) = 0)."""
+    def begin(self, theta: np.ndarray, last_command: np.ndarray) -> None:
+        """Arm a trial: theta_k on the grid, records cleared; the filter and the supervisor
+        re-seed from the first measured sample."""
         self.theta[:] = theta
         for a in (self.q_log, self.qbar_log, self.nu_log, self.tau_log):
             a[:] = 0.0
         self.filt[:] = 0.0
+        self.sup.arm(last_command)
 
-    def cycle(self, i: int, q: np.ndarray, tau: np.ndarray) -> int:
-        return control_cycle(i, q, self.q_d, self._ps, self._ts, self.filt, self.fa, self.fc, self.rho,
-                             self.kp, self.kd, self.sigma, self.theta, self.q_log, self.qbar_log,
-                             self.nu_log, self.tau_log, tau)
+    def cycle(self, i: int, t: float, q: np.ndarray, tau: np.ndarray) -> int:
+        s = self.sup
+        return control_cycle(i, t, q, self.q_d, self.qd_d, self._ps, self._ts, self.filt, self.fa,
+                             self.fc, self.rho, self.kp, self.kd, self.sigma, self.theta,
+                             self.q_log, self.qbar_log, self.nu_log, self.tau_log, tau, s.limits,
+                             s.state, s.params, s.info, s.last_time)
 
 
 def fill_skipped(record: np.ndarray, ran: np.ndarray) -> np.ndarray:

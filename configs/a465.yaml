@@ -61,3 +61,17 @@ friction:
   viscous_nm_s_rad: [3.0, 3.0, 3.0, 1.0, 1.0, 1.0]
   coulomb_nm: [1.0, 1.0, 1.0, 0.3, 0.3, 0.3]
   coulomb_smoothing_rad_s: 0.01
+
+# The safety supervisor (ailc_hw/safety.py), per joint. These are this project's choices for a lab arm,
+# not manufacturer figures: they trip well before the hard limits above.
+safety:
+  soft_limit_margin_deg: [5.0, 5.0, 5.0, 5.0, 5.0, 5.0]   # soft limits = hard range minus 5 deg
+  max_speed_deg_s: [90.0, 90.0, 90.0, 90.0, 90.0, 90.0]   # half the rated joint speed
+  max_tracking_error_rad: [0.25, 0.25, 0.25, 0.25, 0.25, 0.25]   # the paper run peaks at 0.09 rad
+  max_torque_nm: [100.0, 100.0, 80.0, 25.0, 25.0, 25.0]   # clamp = the saturation of limits.torque_nm
+  # command slew: 100 N m per ms on joints 1-3, 25 on 4-6 (catches chatter, NaN-like spikes)
+  max_torque_rate_nm_s: [100000.0, 100000.0, 100000.0, 25000.0, 25000.0, 25000.0]
+  velocity_filter_hz: 50.0
+  stuck_encoder_cycles: 100        # 100 ms with the reading frozen while the reference moves
+  stuck_encoder_min_speed_deg_s: 1.0
+  read_timeout_ms: 5.0

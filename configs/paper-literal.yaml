@@ -45,6 +45,13 @@ reset:
   perturbation_rad: 0.0
   delta_q: 0.01          # condition (10): max(|qtilde(0)|, |qtilde'(0)|) <= delta_q
   seed: 0
+  # the return-to-start move (mode: move): quintic joint path, PD + nominal gravity, then a settle
+  move_speed_fraction: 0.25
+  move_min_duration_s: 1.0
+  move_kp: 2000.0
+  move_kd: 150.0
+  settle_timeout_s: 5.0
+  settle_velocity_rho: 50.0
 
 plant:
   # torque as commanded: the literal reading commands joint torque
@@ -55,9 +62,26 @@ plant:
   seed: 0
   disturbance: {kind: none, amplitude_nm: [0, 0, 0, 0, 0, 0], frequency_hz: 0.0}
   model_error: {mass: 1.0, armature: 1.0, friction: 1.0}
+  # injected faults, e.g. {kind: slow_cycle, trial: 0, cycle: 500, duration_cycles: 1, joint: 1, value: 3.0}
+  # (also from the command line: --inject KIND:TRIAL:CYCLE[:DURATION[:JOINT[:VALUE]]])
+  faults: []
 
 bounds:
   over: reference        # lambda_max(M), k_c, k_g sampled in a neighbourhood of q_d
   neighbourhood_rad: 0.1
   samples: 2000
   seed: 0
+
+safety:
+  continue_after_trip: false   # a trip ends the session
+  max_consecutive_misses: 3    # deadline policy: 3 missed slots in a row abort the trial
+  max_miss_ratio: 0.01         # or more than 1 % of slots missed (judged after 1 s)
+  miss_ratio_window_s: 1.0
+
+realtime:                      # each step warns and goes on when the host refuses it
+  sched_fifo_priority: 0       # 0 = SCHED_OTHER; e.g. 80 with CAP_SYS_NICE / rtprio limits
+  cpu: -1                      # no pinning
+  mlockall: true
+  timer_slack_ns: 1
+  freeze_gc: true
+  spin_us: 200.0

@@ -46,19 +46,20 @@ def disturbance(F, n, t, i):
 
 
 @njit(cache=True)
-def _derivative(P, F, n, x, tau_sat, t, S, tau_net, dx):
+def _derivative(P, F, n, x, tau_sat, ext, t, S, tau_net, dx):
     eps = F[5 * n]
     for i in range(n):
         v = x[n + i]
-        tau_net[i] = (tau_sat[i] + disturbance(F, n, t, i) - F[i] * v
+        tau_net[i] = (tau_sat[i] + ext[i] + disturbance(F, n, t, i) - F[i] * v
                       - F[n + i] * np.tanh(v / eps) - F[2 * n + i] * v)
         dx[i] = v
     K.forward_dynamics_into(P, n, x[:n], x[n:], tau_net, S, dx[n:])
 
 
 @njit(cache=True)
-def step(P, F, n, S, W, x, tau_cmd, t, dt, substeps):
-    """Advance x = (q, q') from t by dt under the saturated torque tau_cmd held constant.
+def step(P, F, n, S, W, x, tau_cmd, ext, t, dt, substeps):
+    """Advance x = (q, q') from t by dt under the saturated torque tau_cmd held constant, plus an
+    external joint torque ext (a push, not through the amplifier).
 
     Returns the number of joints whose command was saturated, or -1 (state untouched) when a
     command is not finite."""
@@ -89,16 +90,16 @@ def step(P, F, n, S, W, x, tau_cmd, t, dt, substeps):
         ts = t + s * h
         for j in range(m):
             x0[j] = x[j]
-        _derivative(P, F, n, x0, tau_sat, ts, S, tau_net, k1)
+        _derivative(P, F, n, x0, tau_sat, ext, ts, S, tau_net, k1)
         for j in range(m):
             xt[j] = x0[j] + 0.5 * h * k1[j]
-        _derivative(P, F, n, xt, tau_sat, ts + 0.5 * h, S, tau_net, k2)
+        _derivative(P, F, n, xt, tau_sat, ext, ts + 0.5 * h, S, tau_net, k2)
         for j in range(m):
             xt[j] = x0[j] + 0.5 * h * k2[j]
-        _derivative(P, F, n, xt, tau_sat, ts + 0.5 * h, S, tau_net, k3)
+        _derivative(P, F, n, xt, tau_sat, ext, ts + 0.5 * h, S, tau_net, k3)
         for j in range(m):
             xt[j] = x0[j] + h * k3[j]
-        _derivative(P, F, n, xt, tau_sat, ts + h, S, tau_net, k4)
+        _derivative(P, F, n, xt, tau_sat, ext, ts + h, S, tau_net, k4)
         for j in range(m):
             x[j] = x0[j] + h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
     return clamped

@@ -83,7 +83,7 @@ def test_energy_is_conserved_without_torque_or_friction(robot):
 
     plant = Plant(amplifier="current", substeps=1, encoder_quantisation=False, noise_std_rad=0.0,
                   seed=0, disturbance=Disturbance(kind="none", amplitude_nm=[0.0], frequency_hz=0.0),
-                  model_error=ModelError(mass=1.0, armature=1.0, friction=0.0))
+                  model_error=ModelError(mass=1.0, armature=1.0, friction=0.0), faults=[])
     sim = SimBackend(robot, plant, 1e-3)
     q0 = np.radians([10, -30, -80, 20, -40, 10])
     qd0 = np.array([0.8, -0.5, 0.6, 1.0, -1.2, 0.9])

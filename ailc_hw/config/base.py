@@ -110,7 +110,8 @@ def reference_markdown(model: type[BaseModel], title: str) -> str:
             args = getattr(ann, "__args__", ()) or ()
             nested = [a for a in (ann, *args) if isinstance(a, type) and issubclass(a, BaseModel)]
             tname = getattr(ann, "__name__", None) or str(ann).replace("typing.", "")
-            out.append(f"| `{key}` | {tname} | {_allowed(m, (name,))} |")
+            text = _allowed(m, (name,)).replace("|", "\\|")
+            out.append(f"| `{key}` | {tname} | {text} |")
             for sub in nested:
                 walk(sub, key + ("[].") if "list" in str(ann) else key + ".")
 

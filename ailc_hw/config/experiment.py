@@ -58,14 +58,44 @@ class Reference(Strict):
 
 
 class Reset(Strict):
-    mode: Literal["exact", "perturbed"] = Doc(
-        "start state of each simulated trial: exactly q_d(0) at rest, or perturbed")
+    mode: Literal["exact", "perturbed", "move"] = Doc(
+        "between trials: exact = the simulator places q_d(0) at rest; perturbed = the same plus a "
+        "random offset; move = a real return-to-start move and settle (every non-sim backend)")
     perturbation_rad: float = Doc("radius of the random start perturbation per trial [rad]",
                                   ge=0, le=1)
     delta_q: float = Doc("delta_q of the resetting condition (10); a trial outside it is refused",
                          gt=0, le=10)
     seed: int = Doc("seed of the start perturbations", ge=0)
+    move_speed_fraction: float = Doc("peak speed of the return move as a fraction of safety.max_speed",
+                                     gt=0, le=1)
+    move_min_duration_s: float = Doc("shortest return move [s]", gt=0, le=60)
+    move_kp: float = Doc("joint stiffness of the return move's PD + gravity controller [N m/rad]",
+                         gt=0, le=1e6)
+    move_kd: float = Doc("joint damping of the return move [N m s/rad]", ge=0, le=1e6)
+    settle_timeout_s: float = Doc("settle after the move until (10) holds, or trip [s]", gt=0, le=60)
+    settle_velocity_rho: float = Doc("cut-off of the dirty derivative that estimates qtilde' while "
+                                     "settling [rad/s]", gt=0, le=1e5)
 
+
+class SessionSafety(Strict):
+    continue_after_trip: bool = Doc("after a trip, go on with the next trial instead of stopping")
+    max_consecutive_misses: int = Doc("deadline policy: abort the trial after this many missed "
+                                      "slots in a row", ge=1, le=1_000_000)
+    max_miss_ratio: float = Doc("deadline policy: abort when missed / elapsed slots exceeds this "
+                                "(judged after miss_ratio_window_s)", ge=0, le=1)
+    miss_ratio_window_s: float = Doc("time before the miss ratio is judged [s]", gt=0, le=3600)
+
+
+class Realtime(Strict):
+    sched_fifo_priority: int = Doc("SCHED_FIFO priority of the control thread (0 = stay SCHED_OTHER)",
+                                   ge=0, le=99)
+    cpu: int = Doc("pin the control thread to this CPU (-1 = no pinning)", ge=-1, le=4096)
+    mlockall: bool = Doc("lock all memory (no page faults in the cycle)")
+    timer_slack_ns: int = Doc("timer slack of the control thread (0 = leave as is) [ns]", ge=0,
+                              le=10_000_000)
+    freeze_gc: bool = Doc("freeze and disable the garbage collector during trials")
+    spin_us: float = Doc("realtime pacing: sleep until this long before the deadline, then spin [us]",
+                         ge=0, le=10000)
 
 class Disturbance(Strict):
     kind: Literal["none", "constant", "sinusoid"] = Doc("iteration-invariant d(t) of Assumption 2")
@@ -79,6 +109,19 @@ class ModelError(Strict):
     friction: float = Doc("plant viscous and Coulomb friction = nominal x this", ge=0, le=10)
 
 
+class Fault(Strict):
+    kind: Literal["slow_cycle", "read_timeout", "nan_encoder", "stuck_encoder",
+                  "saturation_storm", "encoder_jump"] = Doc(
+        "injected fault: slow_cycle (the write takes `value` ms), read_timeout, nan_encoder, "
+        "stuck_encoder (reading frozen), saturation_storm (external push of `value` N m), "
+        "encoder_jump (reading offset by `value` counts)")
+    trial: int = Doc("trial k of each set it hits (-1 = every trial)", ge=-1)
+    cycle: int = Doc("first cycle of the trial it hits", ge=0)
+    duration_cycles: int = Doc("how many cycles it lasts", ge=1)
+    joint: int = Doc("joint it hits, 1-based (ignored by slow_cycle and read_timeout)", ge=1, le=12)
+    value: float = Doc("size: ms for slow_cycle, N m for saturation_storm, counts for encoder_jump")
+
+
 class Plant(Strict):
     amplifier: Literal["current", "voltage"] = Doc(
         "current: torque as commanded; voltage: motor back-EMF adds G^2 kt ke / R joint damping")
@@ -88,6 +131,7 @@ class Plant(Strict):
     seed: int = Doc("seed of the measurement noise", ge=0)
     disturbance: Disturbance = Doc("the disturbance d(t)")
     model_error: ModelError = Doc("plant parameters relative to the nominal robot description")
+    faults: list[Fault] = Doc("faults injected by the simulator (tests and demonstrations)")
 
 
 class Bounds(Strict):
@@ -115,6 +159,8 @@ class ExperimentConfig(Strict):
     reset: Reset = Doc("resetting between trials and condition (10)")
     plant: Plant = Doc("the simulated plant (sim backend only)")
     bounds: Bounds = Doc("the bounds (7)-(8)")
+    safety: SessionSafety = Doc("what a trip and missed deadlines do to the session")
+    realtime: Realtime = Doc("real-time hardening of the control loop")
 
     @model_validator(mode="after")
     def _grid(self) -> "ExperimentConfig":

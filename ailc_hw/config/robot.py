@@ -58,6 +58,22 @@ class Friction(Strict):
         gt=0, le=1)
 
 
+class Safety(Strict):
+    soft_limit_margin_deg: NonNegList = Doc(
+        "soft position limits = hard range shrunk by this margin per joint; crossing one trips [deg]")
+    max_speed_deg_s: PosList = Doc("trip above this estimated joint speed [deg/s]")
+    max_tracking_error_rad: PosList = Doc("trip above this |q_d - q| per joint [rad]")
+    max_torque_nm: PosList = Doc("torque clamp per joint, counted per trial (<= limits.torque_nm) [N m]")
+    max_torque_rate_nm_s: PosList = Doc("trip when the command changes faster than this [N m/s]")
+    velocity_filter_hz: float = Doc("cut-off of the supervisor's speed estimate [Hz]", gt=0, le=5000)
+    stuck_encoder_cycles: int = Doc(
+        "trip when a joint's reading does not change for this many cycles while its reference moves",
+        ge=2, le=100000)
+    stuck_encoder_min_speed_deg_s: float = Doc(
+        "reference speed above which a frozen reading counts as stuck [deg/s]", gt=0, le=1000)
+    read_timeout_ms: float = Doc("a read with no fresh sample after this long trips [ms]", gt=0, le=10000)
+
+
 class RobotConfig(Strict):
     name: str = Doc("human-readable robot name")
     gravity_m_s2: Annotated[list[float], Field(min_length=3, max_length=3)] = Doc(
@@ -69,6 +85,7 @@ class RobotConfig(Strict):
     links: Annotated[list[Link], Field(min_length=1)] = Doc("inertial parameters per link")
     armature_kg_m2: NonNegList = Doc("reflected motor inertia Jm G^2 per joint [kg m^2]")
     friction: Friction = Doc("joint friction")
+    safety: Safety = Doc("the safety supervisor's per-joint limits")
 
     @model_validator(mode="after")
     def _per_joint_lengths(self) -> "RobotConfig":
@@ -82,6 +99,11 @@ class RobotConfig(Strict):
             "armature_kg_m2": self.armature_kg_m2,
             "friction.viscous_nm_s_rad": self.friction.viscous_nm_s_rad,
             "friction.coulomb_nm": self.friction.coulomb_nm,
+            "safety.soft_limit_margin_deg": self.safety.soft_limit_margin_deg,
+            "safety.max_speed_deg_s": self.safety.max_speed_deg_s,
+            "safety.max_tracking_error_rad": self.safety.max_tracking_error_rad,
+            "safety.max_torque_nm": self.safety.max_torque_nm,
+            "safety.max_torque_rate_nm_s": self.safety.max_torque_rate_nm_s,
         }
         per_joint.update({f"drive.{k}": v for k, v in self.drive.__dict__.items()})
         for key, value in per_joint.items():
