@@ -42,8 +42,10 @@ def build_parser() -> argparse.ArgumentParser:
                      help="trial length T [s] (overrides 'trial_duration_s')")
     run.add_argument("--out", type=Path, default=None,
                      help="run directory (default: runs/<date-time>)")
-    run.add_argument("--pacing", choices=["none", "realtime"], default=None,
-                     help="none: as fast as possible (sim default); realtime: 1/rate deadlines")
+    run.add_argument("--pacing", choices=["none", "realtime", "hardware"], default=None,
+                     help="none: as fast as possible (sim default); realtime: 1/rate deadlines "
+                     "(sleep, then spin); hardware: the backend's read paces the loop (the sim "
+                     "then emulates a board clock)")
     run.add_argument("--quiet", action="store_true", help="print only the final tables")
     run.add_argument("--dry-run", action="store_true", dest="dry_run",
                      help="read-only: read encoders, compute, supervise; never enable or write torque")
@@ -129,7 +131,10 @@ def cmd_run(args, out) -> int:
     from .hal import ReadonlyBackend
     from sim_backend import SimBackend
 
-    backend = SimBackend(robot, exp.plant, 1.0 / exp.rate_hz)
+    pacing = args.pacing or "none"
+    # paced runs simulate on the wall clock: a late cycle then costs what it would on the arm
+    backend = SimBackend(robot, exp.plant, 1.0 / exp.rate_hz,
+                         clock={"none": "virtual", "realtime": "wall"}.get(pacing, "hardware"))
     if args.dry_run:
         backend = ReadonlyBackend(backend)
         out.print("dry run: encoders are read and the cycle computed; no torque is ever written")
@@ -138,7 +143,6 @@ def cmd_run(args, out) -> int:
         return 5
     out_dir = args.out or Path("runs") / time.strftime("%Y%m%d-%H%M%S")
     live = LiveReport(out, quiet=args.quiet)
-    pacing = args.pacing or "none"
     session = Session(exp, robot, backend, ref, units, theta_star, out_dir, pacing=pacing,
                       report=live, harden_realtime=pacing != "none",
                       extra_summary={"backend": args.backend, "config_file": str(args.config),

@@ -74,8 +74,7 @@ def move_cycle(i, t, q, plan, T, dt, kp, kd, P, S, zero, grav, vfilt, fa, fc, rh
 class ReturnMove:
     """The reset move's buffers and gains (allocated once per session)."""
 
-    def __init__(self, robot, reset_cfg, supervisor, dt: float, settle_cycles: int = 100,
-                 tolerance: float | None = None):
+    def __init__(self, robot, reset_cfg, supervisor, dt: float, settle_cycles: int = 100):
         n = robot.n
         self.robot = robot
         self.cfg = reset_cfg
@@ -96,8 +95,7 @@ class ReturnMove:
         self.vel = np.zeros(n)
         self.qref = np.zeros(n)
         self.qdref = np.zeros(n)
-        tol = reset_cfg.delta_q / 4.0 if tolerance is None else tolerance
-        self.settle = np.array([tol, float(settle_cycles), 0.0])
+        self.settle = np.array([reset_cfg.settle_tolerance, float(settle_cycles), 0.0])
         self.peak_speed = np.zeros(n)
 
     def plan_from(self, q_start: np.ndarray, q_goal: np.ndarray) -> int:
@@ -109,6 +107,13 @@ class ReturnMove:
         self.vfilt[:] = 0.0
         self.peak_speed[:] = 0.0
         return int(np.ceil((self.T + self.cfg.settle_timeout_s) / self.dt))
+
+    def warm_up(self, q: np.ndarray) -> None:
+        """Load the compiled move cycle before it is needed (see TrialController.warm_up)."""
+        self.plan_from(q, q)
+        self.sup.arm()
+        self.cycle(0, 0.0, q.copy(), np.zeros(q.shape[0]))
+        self.sup.arm()
 
     def cycle(self, i: int, t: float, q: np.ndarray, tau: np.ndarray) -> int:
         s = self.sup

@@ -122,10 +122,15 @@ def supervise(q, t_sample, q_ref, qd_ref, tau, limits, state, params, info, last
     last_time[0] = t_sample
     a = params[0]
     dt = params[3]
-    for j in range(n):
-        if not (np.isfinite(q[j]) and np.isfinite(tau[j])):
+    for j in range(n):  # the measurement first: a NaN reading makes every torque NaN
+        if not np.isfinite(q[j]):
             info[0] = j + 1
-            info[1] = q[j] if not np.isfinite(q[j]) else tau[j]
+            info[1] = q[j]
+            return _trip(tau, TRIP_NONFINITE)
+    for j in range(n):
+        if not np.isfinite(tau[j]):
+            info[0] = j + 1
+            info[1] = tau[j]
             return _trip(tau, TRIP_NONFINITE)
     for j in range(n):
         if q[j] < limits[L_QMIN, j] or q[j] > limits[L_QMAX, j]:

@@ -190,13 +190,14 @@ class Session:
         q = np.zeros(self.robot.n)
         tau = np.zeros(self.robot.n)
         theta = np.zeros(ctl.slots)
+        ctl.warm_up()
+        if exp.reset.mode == "move":
+            self.move.warm_up(self.ref.q[0])
         save_theta(set_dir / "theta_00.npy", theta)
         sup_w_history: list[float] = []
         law = "-"
         for k in range(exp.iterations):
             self._check_stop()
-            if hasattr(self.backend, "start_trial"):
-                self.backend.start_trial(k, ctl.slots)
             if exp.reset.mode == "move":
                 self.backend.enable()
                 qd0 = self._return_move(k, q, tau, timing)
@@ -210,6 +211,8 @@ class Session:
                     "q_d(0) or relax reset.delta_q")
             if exp.reset.mode != "move":
                 self.backend.enable()
+            if hasattr(self.backend, "start_trial"):  # the simulator's noise and faults of trial k
+                self.backend.start_trial(k, ctl.slots)
             ctl.begin(theta, self.backend.last_command)
             timing.reset()
             log.info("set %s trial k=%d: start, condition (10) %.3g <= %.3g", tset.name, k, lhs,
@@ -290,6 +293,8 @@ class Session:
                      self.pacing, scheduler_name())
             self.ended = "running"
             self.backend.open()
+            if hasattr(self.backend, "warm_up"):
+                self.backend.warm_up()
             if self.exp.reset.mode == "move" and hasattr(self.backend, "set_state"):
                 # the simulated arm starts off the reference, at rest: the first move is real
                 q0 = self.ref.q[0] + self._rng.uniform(-1, 1, self.robot.n) * \

@@ -73,6 +73,12 @@ class TrialController:
         self.filt[:] = 0.0
         self.sup.arm(last_command)
 
+    def warm_up(self) -> None:
+        """Run the compiled cycle once before the first trial: loading cached machine code takes
+        tens of ms, which inside a paced trial would be a burst of missed deadlines."""
+        self.cycle(0, 0.0, self.q_d[0].copy(), np.zeros(self.q_d.shape[1]))
+        self.begin(self.theta, np.zeros(self.q_d.shape[1]))
+
     def cycle(self, i: int, t: float, q: np.ndarray, tau: np.ndarray) -> int:
         s = self.sup
         return control_cycle(i, t, q, self.q_d, self.qd_d, self._ps, self._ts, self.filt, self.fa,

@@ -49,6 +49,7 @@ reset:
   move_kp: 2000.0
   move_kd: 150.0
   settle_timeout_s: 5.0
+  settle_tolerance: 0.002
   settle_velocity_rho: 50.0
 
 plant:

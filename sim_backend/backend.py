@@ -7,7 +7,7 @@ import time
 import numpy as np
 
 from ailc_hw.config.experiment import Plant
-from ailc_hw.hal import Backend, HALError, HALTimeout
+from ailc_hw.hal import Backend, HALError, HALState, HALTimeout
 from ailc_hw.robot import Robot
 
 from . import plant as pl
@@ -21,12 +21,17 @@ class SimBackend(Backend):
     current- or voltage-mode amplifier), the rigid-body plant with friction and d(t), and the
     faults of plant.faults.
 
-    hardware_clock=True makes read_encoders block until the next period of the wall clock, like a
-    Quanser board's hardware timer: the loop then runs hardware-paced."""
+    Clocks: ``virtual`` (default): one read/write pair advances the plant by one period, as fast as
+    the host runs. ``wall``: the plant follows the wall clock while enabled; a read first integrates
+    the held torque over every period that has elapsed, so a late or skipped cycle costs what it
+    would on the real arm. ``hardware``: ``wall``, and read_encoders blocks until the next tick,
+    like a Quanser board's hardware timer (the loop then runs hardware-paced)."""
 
     name = "sim"
 
-    def __init__(self, robot: Robot, plant: Plant, dt: float, hardware_clock: bool = False):
+    def __init__(self, robot: Robot, plant: Plant, dt: float, clock: str = "virtual"):
+        if clock not in ("virtual", "wall", "hardware"):
+            raise ValueError(f"clock must be virtual, wall or hardware, not {clock!r}")
         super().__init__(robot.n)
         self.robot = robot
         self.cfg = plant
@@ -49,10 +54,15 @@ class SimBackend(Backend):
         self.cycle = 0
         self.clamp_count = 0
         self.commands_received = 0
+        self.commands_since_enable = 0
         self.last_received = np.zeros(n)  # what the amplifiers hold now [N m]
         self.enabled_amplifiers = False
-        self.hardware_paced = hardware_clock
-        self._clock_next = 0
+        self.clock = clock
+        self.hardware_paced = clock == "hardware"
+        self._wall = clock != "virtual"
+        self._t_enable_ns = 0
+        self._steps = 0
+        self._held = np.zeros(n)
         self._period_ns = int(round(dt * 1e9))
         self._cpr = robot.counts_per_rev.astype(np.float64)
         self._dir = robot.encoder_direction.astype(np.float64)
@@ -78,6 +88,13 @@ class SimBackend(Backend):
         else:
             self._noise = np.zeros((1, self.n_joints))
 
+    def warm_up(self) -> None:
+        """Load the compiled plant and encoder kernels (on copies: the state is untouched)."""
+        x, W, q, c = self.x.copy(), self.W.copy(), np.zeros(self.n_joints), self.counts.copy()
+        pl.step(self.P, self.F, self.n_joints, self.S, W, x, np.zeros(self.n_joints), self._ext,
+                self.t, self.dt, self.cfg.substeps)
+        pl.measure(x, self.n_joints, self._cpr, self._dir, True, q, q, c)
+
     @property
     def q_true(self) -> np.ndarray:
         return self.x[: self.n_joints].copy()
@@ -92,13 +109,37 @@ class SimBackend(Backend):
 
     def _enable(self) -> None:
         self.enabled_amplifiers = True
-        self._clock_next = time.perf_counter_ns()
+        self._t_enable_ns = time.perf_counter_ns()
+        self._steps = 0
+        self.commands_since_enable = 0
+        self._held[:] = 0.0
+
+    def _advance_to_wall_clock(self) -> None:
+        if self.state is not HALState.ENABLED:
+            return
+        if self.hardware_paced:  # block until the next tick of the "board clock"
+            tick = self._t_enable_ns + (self._steps + 1) * self._period_ns
+            while time.perf_counter_ns() < tick:
+                pass
+        if self.commands_since_enable == 0:
+            return  # nothing applied yet: sample where the arm is
+        # every command is applied for at least one period, and for as many as have elapsed
+        target = max(self._steps + 1, (time.perf_counter_ns() - self._t_enable_ns) // self._period_ns)
+        while self._steps < target:
+            self._integrate(self._held)
+            self._steps += 1
+
+    def _integrate(self, tau: np.ndarray) -> None:
+        clamped = pl.step(self.P, self.F, self.n_joints, self.S, self.W, self.x, tau, self._ext,
+                          self.t, self.dt, self.cfg.substeps)
+        if clamped < 0:
+            raise HALError("non-finite torque command refused")
+        self.clamp_count += clamped
+        self.t += self.dt
 
     def _read(self, q_out: np.ndarray) -> float:
-        if self.hardware_paced:  # block until the next tick of the "board clock"
-            self._clock_next += self._period_ns
-            while time.perf_counter_ns() < self._clock_next:
-                pass
+        if self._wall:
+            self._advance_to_wall_clock()
         noise = self._noise
         row = noise[0] if noise.shape[0] == 1 else noise[min(self.cycle, noise.shape[0] - 1)]
         pl.measure(self.x, self.n_joints, self._cpr, self._dir, self.cfg.encoder_quantisation,
@@ -111,17 +152,23 @@ class SimBackend(Backend):
     def _write(self, tau: np.ndarray) -> None:
         if self.faults.faults:
             self.faults.on_write(self.cycle, self._ext)
-        clamped = pl.step(self.P, self.F, self.n_joints, self.S, self.W, self.x, tau, self._ext,
-                          self.t, self.dt, self.cfg.substeps)
-        if clamped < 0:
-            raise HALError("non-finite torque command refused")
-        self.clamp_count += clamped
+        if self._wall:  # applied from now until the next read integrates it
+            if self.commands_since_enable == 0:  # the wall clock starts with the first command
+                self._t_enable_ns = time.perf_counter_ns()
+            for j in range(self.n_joints):
+                if not np.isfinite(tau[j]):
+                    raise HALError("non-finite torque command refused")
+            self._held[:] = tau
+        else:
+            self._integrate(tau)
         self.last_received[:] = tau
         self.commands_received += 1
-        self.t += self.dt
+        self.commands_since_enable += 1
         self.cycle += 1
 
     def _disable(self) -> None:
+        self.faults.end_trial()
+        self._held[:] = 0.0
         self.last_received[:] = 0.0
         self.enabled_amplifiers = False
 

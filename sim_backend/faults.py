@@ -31,7 +31,7 @@ class FaultSchedule:
 
     def __init__(self, faults):
         self.faults = list(faults)
-        self.trial = 0
+        self.trial = None  # faults hit trials only (not the reset move between them)
         self.frozen = {}
         self.counts = {k: 0 for k in KINDS}
 
@@ -39,7 +39,12 @@ class FaultSchedule:
         self.trial = k
         self.frozen.clear()
 
+    def end_trial(self) -> None:
+        self.trial = None
+
     def active(self, cycle: int):
+        if self.trial is None:
+            return
         for f in self.faults:
             if f.trial in (-1, self.trial) and f.cycle <= cycle < f.cycle + f.duration_cycles:
                 yield f

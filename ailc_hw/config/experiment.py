@@ -73,6 +73,8 @@ class Reset(Strict):
                          gt=0, le=1e6)
     move_kd: float = Doc("joint damping of the return move [N m s/rad]", ge=0, le=1e6)
     settle_timeout_s: float = Doc("settle after the move until (10) holds, or trip [s]", gt=0, le=60)
+    settle_tolerance: float = Doc("settled when |q_d(0) - q| and |q'| stay below this for 100 "
+                                  "cycles [rad, rad/s]", gt=0, le=1)
     settle_velocity_rho: float = Doc("cut-off of the dirty derivative that estimates qtilde' while "
                                      "settling [rad/s]", gt=0, le=1e5)
 

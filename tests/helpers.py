@@ -1,0 +1,64 @@
+"""Build short simulated sessions for the safety and lifecycle tests."""
+
+import copy
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from ailc_hw.config.experiment import load_experiment
+from ailc_hw.reference import generate
+from ailc_hw.session import Session
+from ailc_hw.units import controller_units
+from sim_backend import SimBackend
+
+CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+ROBOT = yaml.safe_load((CONFIGS / "a465.yaml").read_text())
+
+
+class RecordingBackend:
+    """Wraps a backend and records every torque it is told to apply (and every enable)."""
+
+    def __init__(self, inner):
+        self.inner = inner
+        self.writes = []  # (enable_index, tau copy)
+        self.enables = 0
+        self.disables = 0
+
+    def __getattr__(self, name):
+        return getattr(self.inner, name)
+
+    def enable(self):
+        self.inner.enable()
+        self.enables += 1
+
+    def disable(self):
+        self.inner.disable()
+        self.disables += 1
+
+    def write_torques(self, tau):
+        self.inner.write_torques(tau)
+        self.writes.append((self.enables, np.array(tau, copy=True)))
+
+
+def session(tmp_path, overrides=None, robot_edit=None, tau_f=0.0, pacing="none", wrap=None,
+            duration=1.0, iterations=2, clock="virtual"):
+    robot_file = CONFIGS / "a465.yaml"
+    if robot_edit:
+        data = copy.deepcopy(ROBOT)
+        robot_edit(data)
+        robot_file = Path(tmp_path) / "robot.yaml"
+        robot_file.write_text(yaml.safe_dump(data))
+    base = {"trial_duration_s": duration, "iterations": iterations, "robot": str(robot_file)}
+    exp, robot = load_experiment(CONFIGS / "paper.yaml", {**base, **(overrides or {})})
+    ref = generate(robot, exp.reference, 1.0 / exp.rate_hz, exp.trial_duration_s)
+    sim = SimBackend(robot, exp.plant, 1.0 / exp.rate_hz, clock=clock)
+    backend = wrap(sim) if wrap else sim
+    s = Session(exp, robot, backend, ref, controller_units(robot, exp.units), theta_star=9.5,
+                out_dir=Path(tmp_path) / "run", pacing=pacing)
+    return s, backend, sim, [exp.sets[0].model_copy(update={"tau_f_s": tau_f})]
+
+
+def fault(kind, trial=0, cycle=200, duration=1, joint=1, value=0.0):
+    return {"kind": kind, "trial": trial, "cycle": cycle, "duration_cycles": duration,
+            "joint": joint, "value": value}

@@ -1,0 +1,182 @@
+"""HAL lifecycle, re-activation without a jump, the return move, overrun accounting, dry run,
+confirmation, real-time hardening and hardware pacing."""
+
+import time
+
+import numpy as np
+import pytest
+
+from ailc_hw.hal import HALError, HALState, ReadonlyBackend
+from ailc_hw.loop import TrialTiming, run_cycles
+
+from helpers import RecordingBackend, fault, session
+
+
+def test_lifecycle_state_machine(tmp_path):
+    _, _, sim, _ = session(tmp_path)
+    tau = np.ones(6)
+    with pytest.raises(HALError, match="closed"):
+        sim.read_encoders(np.zeros(6))
+    sim.disable()
+    sim.close()  # safe from closed, twice
+    sim.open()
+    with pytest.raises(HALError, match="refused in state open"):
+        sim.write_torques(tau)
+    with pytest.raises(HALError):
+        sim.open()
+    sim.enable()
+    sim.write_torques(tau)
+    assert np.all(sim.last_received == 1.0)
+    sim.disable()
+    sim.disable()
+    assert sim.state is HALState.OPEN and np.all(sim.last_received == 0.0)
+    with pytest.raises(HALError):
+        sim.write_torques(tau)
+    sim.enable()
+    sim.write_torques(tau)
+    sim.close()  # from enabled: disables first
+    assert sim.state is HALState.CLOSED and np.all(sim.last_received == 0.0)
+    sim.close()
+
+
+def test_reactivation_after_a_trip_does_not_jump(tmp_path):
+    """After a trip, the next enable starts from the measured state: the return move's first
+    command is exactly the gravity torque at the measured pose (no stale setpoint, no stale
+    filter), and the trial's first command is K_P qbar(0) with nu(0) = 0."""
+    overrides = {"reset.mode": "move", "reset.delta_q": 0.5, "reset.perturbation_rad": 0.05,
+                 "safety.continue_after_trip": True,
+                 "plant.faults": [fault("encoder_jump", trial=0, cycle=300, joint=2, value=10000)]}
+    s, rec, sim, sets = session(tmp_path, overrides, wrap=RecordingBackend, iterations=2)
+    first_after_enable = {}
+    q_at_enable = {}
+    original_enable = rec.enable
+
+    def enable():
+        q = np.zeros(6)
+        sim.read_encoders(q)
+        q_at_enable[rec.enables + 1] = q
+        original_enable()
+
+    rec.enable = enable
+    summary = s.run(sets)
+    assert "tripped" in summary["sets"][0]["iterations"][0]
+    assert summary["sets"][0]["iterations"][0]["tripped"]["reason"] == "estimated joint speed limit"
+    for enable_no, tau in rec.writes:
+        first_after_enable.setdefault(enable_no, tau)
+    assert rec.enables == 2
+    # enable 2 comes after the trip: its first torque is the gravity model at the measured pose
+    g = s.robot.gravity(q_at_enable[2])
+    assert np.allclose(first_after_enable[2], g, atol=1e-9)
+    # and the measured pose after the trip is far from where the move ends: no jump to it
+    assert np.linalg.norm(q_at_enable[2] - s.ref.q[0]) > 1e-3
+
+
+def test_return_move_reaches_delta_q_within_speed_limit(tmp_path):
+    overrides = {"reset.mode": "move", "reset.delta_q": 0.5, "reset.perturbation_rad": 0.08}
+    s, rec, sim, sets = session(tmp_path, overrides, wrap=RecordingBackend, iterations=1)
+    speeds = []
+    original = rec.write_torques
+
+    def write(tau):
+        original(tau)
+        speeds.append(np.abs(sim.qd_true))
+
+    rec.write_torques = write
+    start = sim.q_true
+    summary = s.run(sets)
+    assert summary["ended"] == "completed"
+    v_limit = np.radians(s.robot.config.safety.max_speed_deg_s) * s.exp.reset.move_speed_fraction
+    move_cycles = int(np.ceil(s.move.T / s.dt))
+    peak = np.max(speeds[:move_cycles], axis=0)
+    assert np.all(peak <= v_limit * 1.05), (peak, v_limit)  # PD tracking adds a few per cent
+    assert np.max(peak) > 0.3 * v_limit.max()  # it really moved
+    assert np.linalg.norm(s.move.plan[1]) > 0.05  # from a perturbed start
+    # the settle ended within its tolerance of q_d(0), at rest, and (10) held at the trial start
+    q_end = s.move.plan[0] + s.move.plan[1]
+    assert np.allclose(q_end, s.ref.q[0])
+    log = (s.out_dir / "session.log").read_text()
+    assert "settled after" in log and "condition (10)" in log
+
+
+def test_injected_slow_cycle_is_counted_exactly_and_skipped(tmp_path):
+    """A 3.5 ms write in cycle 100 of a paced 1 kHz loop skips the next 3 slots: counted, never run,
+    and the loop continues on the original grid without a burst of catch-up cycles."""
+    s, _, sim, _ = session(tmp_path, {"plant.faults": [fault("slow_cycle", cycle=100, value=3.5)]})
+    sim.open()
+    sim.warm_up()  # compiled code loaded before the paced loop
+    sim.set_state(s.ref.q[0], s.ref.qd[0])
+    sim.start_trial(0, 400)
+    sim.enable()
+    timing = TrialTiming.allocate(400)
+    q, tau = np.zeros(6), np.zeros(6)
+    run_cycles(sim, lambda i, t, q, tau: 0, 400, 1e-3, "realtime", timing, q, tau)
+    sim.close()
+    # the fault hits the 101st cycle (write 100); on a quiet host that is slot 100
+    slow = np.flatnonzero(timing.ran)[100]
+    assert not timing.ran[slow + 1:slow + 4].any()
+    assert timing.misses == int((~timing.ran).sum())  # every skipped slot counted, nothing else
+    assert timing.cycles + timing.misses == 400
+    starts = timing.start_ns[timing.ran]
+    slots = np.flatnonzero(timing.ran)
+    phase = (starts - starts[0]) - (slots - slots[0]) * 1_000_000
+    assert np.median(np.abs(phase)) < 200_000  # on the grid of the first cycle: phase kept
+    gaps = np.diff(starts) / 1e6
+    assert np.percentile(gaps, 1) > 0.5  # no burst: cycles stay about a period apart
+
+
+def test_dry_run_never_enables_or_writes(tmp_path):
+    s, _, sim, sets = session(tmp_path, iterations=1, wrap=ReadonlyBackend)
+    summary = s.run(sets)
+    ro = s.backend
+    assert ro.writes_suppressed > 0 and sim.commands_received == 0
+    assert not sim.enabled_amplifiers and sim.state is HALState.CLOSED
+    assert summary["sets"][0]["iterations"]  # the cycle ran on the readings
+
+
+def test_confirmation_before_a_real_enable(monkeypatch):
+    from ailc_hw.cli import confirm_enable
+
+    assert confirm_enable("sim", yes=False)
+    assert confirm_enable("can", yes=True)
+    monkeypatch.setattr("sys.stdin.isatty", lambda: False)
+    assert not confirm_enable("can", yes=False)
+    monkeypatch.setattr("sys.stdin.isatty", lambda: True)
+    assert confirm_enable("can", yes=False, ask=lambda prompt: "yes")
+    assert not confirm_enable("can", yes=False, ask=lambda prompt: "y")
+
+
+def test_realtime_hardening_reports_every_step():
+    from ailc_hw.config.experiment import Realtime
+    from ailc_hw.realtime import gc_frozen, harden
+    import gc
+
+    cfg = Realtime(sched_fifo_priority=0, cpu=0, mlockall=False, timer_slack_ns=1000,
+                   freeze_gc=True, spin_us=200.0)
+    msgs = harden(cfg)
+    assert any("CPU 0" in m for m in msgs) and any("timer slack" in m for m in msgs)
+    with gc_frozen(True):
+        assert not gc.isenabled()
+    assert gc.isenabled()
+
+
+def test_hardware_paced_loop_follows_the_backend_clock(tmp_path):
+    from sim_backend import SimBackend
+
+    s, _, _, _ = session(tmp_path)
+    sim = SimBackend(s.robot, s.exp.plant, 1e-3, clock="hardware")
+    assert sim.hardware_paced
+    sim.open()
+    sim.warm_up()
+    sim.set_state(s.ref.q[0], np.zeros(6))
+    sim.start_trial(0, 300)
+    sim.enable()
+    timing = TrialTiming.allocate(300)
+    q = np.zeros(6)
+    tau = s.robot.gravity(s.ref.q[0])
+    t0 = time.perf_counter()
+    run_cycles(sim, lambda i, t, q, tau_: 0, 300, 1e-3, "hardware", timing, q, tau)
+    wall = time.perf_counter() - t0
+    sim.close()
+    assert timing.cycles == 300
+    assert wall >= 0.295  # the read blocked on the board clock: ~1 ms per cycle
+    assert sim.t == pytest.approx(0.299, abs=0.2)  # the plant followed that clock
