@@ -120,8 +120,9 @@ def test_injected_slow_cycle_is_counted_exactly_and_skipped(tmp_path):
     slots = np.flatnonzero(timing.ran)
     phase = (starts - starts[0]) - (slots - slots[0]) * 1_000_000
     assert np.median(np.abs(phase)) < 200_000  # on the grid of the first cycle: phase kept
-    gaps = np.diff(starts) / 1e6
-    assert np.percentile(gaps, 1) > 0.5  # no burst: cycles stay about a period apart
+    # no catch-up burst: never more cycles in a 5 ms window than the 5 slots (+1) it holds
+    in_window = np.searchsorted(starts, starts + 5_000_000) - np.arange(starts.size)
+    assert in_window.max() <= 6
 
 
 def test_dry_run_never_enables_or_writes(tmp_path):
