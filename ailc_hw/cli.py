@@ -17,12 +17,28 @@ from .config.base import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_CONFIG = ROOT / "configs" / "paper.yaml"
-SUBCOMMANDS = ("run", "bounds", "config-doc")
+SUBCOMMANDS = ("run", "bounds", "calibrate", "config-doc")
 
 
 def _add_common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--config", type=Path, default=DEFAULT_CONFIG,
                    help="experiment file (default: configs/paper.yaml, the paper's experiment)")
+
+
+def _add_can(p: argparse.ArgumentParser) -> None:
+    g = p.add_argument_group("CAN backend")
+    g.add_argument("--can-config", type=Path, default=None,
+                   help="CAN backend file (default configs/can.yaml)")
+    g.add_argument("--can-interface", default=None,
+                   help="python-can interface: socketcan, slcan, pcan, kvaser, gs_usb, virtual, ...")
+    g.add_argument("--can-channel", default=None, help="channel: can0, /dev/ttyACM0, PCAN_USBBUS1, ...")
+    g.add_argument("--can-bitrate", type=int, default=None, help="nominal bitrate [bit/s]")
+    g.add_argument("--bridge", choices=["sim"], default=None,
+                   help="sim: an emulated bridge backed by the analytic plant on a virtual bus "
+                   "(the whole CAN path, no hardware)")
+    g.add_argument("--calibration", type=Path, default=None,
+                   help="calibration file (default: can.yaml calibration_file; with --bridge sim "
+                   "one is taken in-process into the run directory)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -32,8 +48,10 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command")
     run = sub.add_parser("run", help="run trial sets and write DIR/summary.json")
     _add_common(run)
-    run.add_argument("--backend", choices=["sim"], default="sim",
-                     help="sim: the analytic A465 simulation (no hardware)")
+    run.add_argument("--backend", choices=["sim", "can"], default="sim",
+                     help="sim: the analytic A465 simulation; can: the A465 CAN bridge "
+                     "(configs/can.yaml; --bridge sim for the emulated bridge)")
+    _add_can(run)
     run.add_argument("--iterations", type=int, default=None,
                      help="trials per set (overrides 'iterations')")
     run.add_argument("--tau-f", type=float, default=None, dest="tau_f",
@@ -60,6 +78,11 @@ def build_parser() -> argparse.ArgumentParser:
                      help="sim fault KIND:TRIAL:CYCLE[:DURATION[:JOINT[:VALUE]]], KIND one of "
                      "slow_cycle, read_timeout, nan_encoder, stuck_encoder, saturation_storm, "
                      "encoder_jump (repeatable)")
+    cal = sub.add_parser("calibrate", help="record the bridge's encoder zero offsets with the arm "
+                         "held at the reference pose (configs/can.yaml calibration_pose_deg)")
+    _add_common(cal)
+    cal.add_argument("--backend", choices=["can"], default="can", help="only can needs it")
+    _add_can(cal)
     b = sub.add_parser("bounds", help="the bounds (7)-(8) and the sampled-loop gain check")
     _add_common(b)
     sub.add_parser("config-doc", help="print the key-by-key configuration reference (Markdown)")
@@ -115,6 +138,30 @@ def cmd_bounds(args, out) -> int:
     return 0
 
 
+def cmd_calibrate(args, out) -> int:
+    import numpy as np
+
+    from .backends import build
+    from .config.experiment import load_experiment
+
+    exp, robot = load_experiment(args.config)
+    args.pacing = "none"
+    if args.bridge == "sim" and args.calibration is None:
+        raise ConfigError("--bridge sim: give --calibration FILE (an emulated bridge lives only in "
+                          "this process)")
+    backend = build("can", args, exp, robot, Path("."))
+    if args.bridge != "sim":
+        backend.open()
+        cal = backend.calibrate()
+        backend.close()
+    else:
+        cal = backend.calibration
+        backend.release()
+    out.print(f"calibration written to {backend.calibration_path}: zero offsets "
+              f"{cal.zero_offset_counts} counts at pose {np.round(cal.pose_deg, 3).tolist()} deg")
+    return 0
+
+
 def cmd_run(args, out) -> int:
     from .report import LiveReport, print_comparison, print_set_table
     from .session import Session
@@ -128,20 +175,21 @@ def cmd_run(args, out) -> int:
         sets = [first.model_copy(update={"name": f"tau_f_{args.tau_f:g}", "tau_f_s": args.tau_f})]
     for w in gains.warnings(theta_star):
         out.print(f"[yellow]warning:[/] theta* {w}")
+    from .backends import build
     from .hal import ReadonlyBackend
-    from sim_backend import SimBackend
 
     pacing = args.pacing or "none"
-    # paced runs simulate on the wall clock: a late cycle then costs what it would on the arm
-    backend = SimBackend(robot, exp.plant, 1.0 / exp.rate_hz,
-                         clock={"none": "virtual", "realtime": "wall"}.get(pacing, "hardware"))
+    out_dir = args.out or Path("runs") / time.strftime("%Y%m%d-%H%M%S")
+    out_dir.mkdir(parents=True, exist_ok=True)
+    # paced sim runs simulate on the wall clock: a late cycle then costs what it would on the arm
+    backend = build(args.backend, args, exp, robot, out_dir)
+    simulated = args.backend == "sim" or args.bridge == "sim"
     if args.dry_run:
         backend = ReadonlyBackend(backend)
         out.print("dry run: encoders are read and the cycle computed; no torque is ever written")
-    elif not confirm_enable(backend.name, args.yes):
+    elif not confirm_enable("sim" if simulated else backend.name, args.yes):
         out.print("not confirmed: nothing was enabled")
         return 5
-    out_dir = args.out or Path("runs") / time.strftime("%Y%m%d-%H%M%S")
     live = LiveReport(out, quiet=args.quiet)
     session = Session(exp, robot, backend, ref, units, theta_star, out_dir, pacing=pacing,
                       report=live, harden_realtime=pacing != "none",
@@ -150,7 +198,12 @@ def cmd_run(args, out) -> int:
     out.print(f"ailc-hw: {args.config.name}, {len(sets)} set(s) x {exp.iterations} trials x "
               f"{exp.trial_duration_s:g} s at {exp.rate_hz:g} Hz, theta* = {theta_star:.4g} "
               f"({exp.units}), backend {args.backend}, out {out_dir}")
-    summary = session.run(sets)
+    try:
+        summary = session.run(sets)
+    finally:
+        release = getattr(getattr(backend, "inner", backend), "release", None)
+        if release:
+            release()
     for s in summary["sets"]:
         print_set_table(out, s)
     if len(summary["sets"]) > 1:
@@ -191,17 +244,23 @@ def main(argv: list[str] | None = None) -> int:
             return 0
         if args.command == "bounds":
             return cmd_bounds(args, out)
+        if args.command == "calibrate":
+            return cmd_calibrate(args, out)
         return cmd_run(args, out)
     except ConfigError as exc:
         print(f"ailc-hw: configuration error, nothing was started:\n{exc}", file=sys.stderr)
         return 2
     except Exception as exc:  # noqa: BLE001
+        from .hal import HALError
         from .reference import ReferenceError
         from .session import ResetConditionError
 
         if isinstance(exc, (ReferenceError, ResetConditionError)):
             print(f"ailc-hw: {exc}", file=sys.stderr)
             return 3
+        if isinstance(exc, HALError):
+            print(f"ailc-hw: backend error, the arm was left disabled: {exc}", file=sys.stderr)
+            return 6
         raise
 
 

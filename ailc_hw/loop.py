@@ -36,6 +36,7 @@ class TrialTiming:
     misses: int = 0
     cycles: int = 0
     last_slot: int = 0
+    backend_error: str = ""
 
     @classmethod
     def allocate(cls, slots: int) -> "TrialTiming":
@@ -49,6 +50,7 @@ class TrialTiming:
         self.misses = 0
         self.cycles = 0
         self.last_slot = 0
+        self.backend_error = ""
 
     def statistics(self) -> dict:
         """p50 / p99 / p99.9 / max of lateness and cycle time (read + compute + write) in us."""
@@ -93,8 +95,8 @@ def run_cycles(backend, cycle, slots: int, period_s: float, pacing: str, timing:
     writes that zero and ends. A read timeout and the deadline policy end the trial the same way
     (zero written, code returned). ``stop`` is a one-element array a signal handler sets non-zero.
     Returns the code; timing.last_slot is the slot of the last cycle run."""
-    from .hal import HALTimeout
-    from .safety import TRIP_READ_TIMEOUT, TRIP_TIMING
+    from .hal import HALError, HALTimeout
+    from .safety import TRIP_BACKEND, TRIP_READ_TIMEOUT, TRIP_TIMING
 
     if pacing not in PACINGS:
         raise ValueError(f"pacing must be one of {PACINGS}")
@@ -126,11 +128,15 @@ def run_cycles(backend, cycle, slots: int, period_s: float, pacing: str, timing:
         a = clock()
         try:
             t = read(q)
-        except HALTimeout:
+        except HALError as exc:  # a timeout, or a fault the backend reports: a trip
             tau[:] = 0.0
-            write(tau)
-            code = TRIP_READ_TIMEOUT
+            code = TRIP_READ_TIMEOUT if isinstance(exc, HALTimeout) else TRIP_BACKEND
+            timing.backend_error = str(exc)
             last = i
+            try:
+                write(tau)
+            except HALError:
+                pass  # the backend is faulted; the session's disable sends zero again
             break
         b = clock()
         code = cycle(i, t, q, tau)

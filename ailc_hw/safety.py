@@ -43,7 +43,7 @@ REASONS = {
 # rows of the limits array
 L_QMIN, L_QMAX, L_SPEED, L_TRACK, L_TAU, L_RATE = range(6)
 # rows of the state array
-S_QPREV, S_VEL, S_TAUPREV, S_STUCK, S_FIRST = range(5)
+S_QPREV, S_VEL, S_TAUPREV, S_STUCK, S_FIRST, S_STALE = range(6)
 
 
 @dataclass(frozen=True)
@@ -53,6 +53,7 @@ class Trip:
     value: float
     cycle: int
     phase: str = "trial"
+    detail: str = ""
 
     @property
     def reason(self) -> str:
@@ -60,11 +61,14 @@ class Trip:
 
     def as_dict(self) -> dict:
         return {"reason": self.reason, "code": self.code, "joint": self.joint,
-                "value": self.value, "cycle": self.cycle, "phase": self.phase}
+                "value": self.value, "cycle": self.cycle, "phase": self.phase,
+                "detail": self.detail}
 
     def __str__(self) -> str:
         where = f" on joint {self.joint}" if self.joint else ""
-        return f"tripped: {self.reason}{where}, value {self.value:.6g}, cycle {self.cycle} ({self.phase})"
+        detail = f": {self.detail}" if self.detail else ""
+        return (f"tripped: {self.reason}{detail}{where}, value {self.value:.6g}, cycle "
+                f"{self.cycle} ({self.phase})")
 
 
 class Supervisor:
@@ -82,11 +86,13 @@ class Supervisor:
         self.limits[L_TRACK] = s.max_tracking_error_rad
         self.limits[L_TAU] = np.minimum(s.max_torque_nm, robot.tau_max)
         self.limits[L_RATE] = np.asarray(s.max_torque_rate_nm_s) * dt  # per cycle
-        # params: velocity-filter coefficient, stuck cycles, stuck min reference speed, last time
+        # params: velocity-filter coefficient, stuck cycles, stuck min reference speed, dt,
+        # consecutive stale samples that trip
         self.params = np.array([float(np.exp(-2 * np.pi * s.velocity_filter_hz * dt)),
                                 float(s.stuck_encoder_cycles),
-                                float(np.radians(s.stuck_encoder_min_speed_deg_s)), dt])
-        self.state = np.zeros((5, n))
+                                float(np.radians(s.stuck_encoder_min_speed_deg_s)), dt,
+                                float(s.max_stale_cycles)])
+        self.state = np.zeros((6, n))
         self.info = np.zeros(3)  # joint (1-based), value, clamps this trial
         self.last_time = np.zeros(1)
 
@@ -105,8 +111,8 @@ class Supervisor:
     def clamps(self) -> int:
         return int(self.info[2])
 
-    def trip(self, code: int, cycle: int, phase: str) -> Trip:
-        return Trip(int(code), int(self.info[0]), float(self.info[1]), int(cycle), phase)
+    def trip(self, code: int, cycle: int, phase: str, detail: str = "") -> Trip:
+        return Trip(int(code), int(self.info[0]), float(self.info[1]), int(cycle), phase, detail)
 
 
 @njit(cache=True)
@@ -114,12 +120,17 @@ def supervise(q, t_sample, q_ref, qd_ref, tau, limits, state, params, info, last
     """Check one cycle; on a trip zero tau and return the code (joint, value into info)."""
     n = q.shape[0]
     first = state[S_FIRST, 0] > 0.5
-    # stale data: the sample time must advance
+    # stale data: the sample time must advance; a backend may hand back its last sample (with its
+    # old time stamp) for a missed cycle, tolerated max_stale_cycles - 1 times in a row
     if not first and t_sample <= last_time[0]:
-        info[0] = 0.0
-        info[1] = t_sample
-        return _trip(tau, TRIP_STALE)
-    last_time[0] = t_sample
+        state[S_STALE, 0] += 1.0
+        if state[S_STALE, 0] >= params[4]:
+            info[0] = 0.0
+            info[1] = state[S_STALE, 0]
+            return _trip(tau, TRIP_STALE)
+    else:
+        state[S_STALE, 0] = 0.0
+        last_time[0] = t_sample
     a = params[0]
     dt = params[3]
     for j in range(n):  # the measurement first: a NaN reading makes every torque NaN

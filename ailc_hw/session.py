@@ -30,7 +30,8 @@ from .realtime import gc_frozen, harden, scheduler_name
 from .reference import JointReference
 from .reset_move import SETTLED, ReturnMove
 from .robot import Robot
-from .safety import TRIP_SETTLE_TIMEOUT, TRIP_TIMING, Supervisor, Trip
+from .safety import (TRIP_BACKEND, TRIP_READ_TIMEOUT, TRIP_SETTLE_TIMEOUT, TRIP_TIMING, Supervisor,
+                     Trip)
 from .trial import TrialController, fill_skipped
 from .units import ControllerUnits
 
@@ -152,9 +153,8 @@ class Session:
         slots = self.move.plan_from(q.copy(), self.ref.q[0])
         move_timing = TrialTiming.allocate(slots)
         self.supervisor.arm(self.backend.last_command)
-        with gc_frozen(self.exp.realtime.freeze_gc):
-            code = run_cycles(self.backend, self.move.cycle, slots, self.dt, self.pacing,
-                              move_timing, q, tau, self.exp.realtime.spin_us, self.stop, self.policy)
+        code = run_cycles(self.backend, self.move.cycle, slots, self.dt, self.pacing, move_timing,
+                          q, tau, self.exp.realtime.spin_us, self.stop, self.policy)
         self._check_stop()
         if code == SETTLED:
             log.info("trial k=%d: return move %.2f s, settled after %d cycles, peak speed %s rad/s",
@@ -168,7 +168,9 @@ class Session:
     def _trip(self, code: int, timing: TrialTiming, phase: str) -> Trip:
         if code == TRIP_TIMING:
             self.supervisor.info[:2] = (0, timing.misses)
-        return self.supervisor.trip(code, timing.last_slot, phase)
+        if code in (TRIP_BACKEND, TRIP_READ_TIMEOUT):
+            self.supervisor.info[:2] = (0, 0.0)
+        return self.supervisor.trip(code, timing.last_slot, phase, timing.backend_error)
 
     def _estimate_w(self, qbar: np.ndarray) -> np.ndarray:
         lcfg = self.exp.learning
@@ -198,32 +200,35 @@ class Session:
         law = "-"
         for k in range(exp.iterations):
             self._check_stop()
-            if exp.reset.mode == "move":
-                self.backend.enable()
-                qd0 = self._return_move(k, q, tau, timing)
-            else:
-                qd0 = self._place(k, q)
-            lhs = reset_condition(self.ref.q[0] - q, self.ref.qd[0] - qd0)
-            if lhs > exp.reset.delta_q:
-                raise ResetConditionError(
-                    f"trial k={k} refused: condition (10) max(|qtilde(0)|, |qtilde'(0)|) = {lhs:.4g}"
-                    f" > delta_q = {exp.reset.delta_q} (reset.delta_q); bring the arm closer to "
-                    "q_d(0) or relax reset.delta_q")
-            if exp.reset.mode != "move":
-                self.backend.enable()
-            if hasattr(self.backend, "start_trial"):  # the simulator's noise and faults of trial k
-                self.backend.start_trial(k, ctl.slots)
-            ctl.begin(theta, self.backend.last_command)
-            timing.reset()
-            log.info("set %s trial k=%d: start, condition (10) %.3g <= %.3g", tset.name, k, lhs,
-                     exp.reset.delta_q)
-            wall = time.perf_counter()
-            try:
-                with gc_frozen(exp.realtime.freeze_gc):
+            # from enable to the first cycle nothing may pause (a bridge's watchdog is ~5 ms):
+            # the collector is frozen first, and only the trial's own arming happens in between
+            with gc_frozen(exp.realtime.freeze_gc):
+                try:
+                    if exp.reset.mode == "move":
+                        self.backend.enable()
+                        qd0 = self._return_move(k, q, tau, timing)
+                    else:
+                        qd0 = self._place(k, q)
+                    lhs = reset_condition(self.ref.q[0] - q, self.ref.qd[0] - qd0)
+                    if lhs > exp.reset.delta_q:
+                        raise ResetConditionError(
+                            f"trial k={k} refused: condition (10) max(|qtilde(0)|, |qtilde'(0)|) = "
+                            f"{lhs:.4g} > delta_q = {exp.reset.delta_q} (reset.delta_q); bring the "
+                            "arm closer to q_d(0) or relax reset.delta_q")
+                    if hasattr(self.backend, "start_trial"):  # the simulator's noise and faults
+                        self.backend.start_trial(k, ctl.slots)
+                    ctl.begin(theta, self.backend.last_command)
+                    timing.reset()
+                    if exp.reset.mode != "move":
+                        self.backend.enable()
+                    log_start = (k, lhs)
+                    wall = time.perf_counter()
                     code = run_cycles(self.backend, ctl.cycle, ctl.slots, self.dt, self.pacing,
                                       timing, q, tau, exp.realtime.spin_us, self.stop, self.policy)
-            finally:
-                self.backend.disable()
+                finally:
+                    self.backend.disable()
+            log.info("set %s trial k=%d: started with condition (10) %.3g <= %.3g", tset.name,
+                     log_start[0], log_start[1], exp.reset.delta_q)
             wall = time.perf_counter() - wall
             self._check_stop()
             stats = {"cycles": timing.cycles, "deadline_misses": timing.misses,

@@ -75,3 +75,4 @@ safety:
   stuck_encoder_cycles: 100        # 100 ms with the reading frozen while the reference moves
   stuck_encoder_min_speed_deg_s: 1.0
   read_timeout_ms: 5.0
+  max_stale_cycles: 3              # K consecutive missed cycles trip (bridge spec default)

@@ -72,6 +72,8 @@ class Safety(Strict):
     stuck_encoder_min_speed_deg_s: float = Doc(
         "reference speed above which a frozen reading counts as stuck [deg/s]", gt=0, le=1000)
     read_timeout_ms: float = Doc("a read with no fresh sample after this long trips [ms]", gt=0, le=10000)
+    max_stale_cycles: int = Doc("consecutive samples whose time stamp does not advance (missed "
+                                "cycles) that trip", ge=1, le=1000)
 
 
 class RobotConfig(Strict):

@@ -1,0 +1,332 @@
+"""The HAL over the A465 CAN bridge (protocol v1), on any python-can interface.
+
+One cycle is command out, feedback in: read_encoders sends the pending command pair (CMD_A, CMD_B
+with one seq), the bridge applies it and samples the encoders on CMD_B's arrival, and the read
+waits for FB_A/B/C of that seq until the receive deadline. write_torques only stores the next
+command, which the next read sends at the next deadline: the host's loop timing is the sampling
+timing, as the spec intends, at the price of one period of transport delay against the simulator.
+
+The per-cycle path runs on the control thread (no Notifier thread) with two pre-built messages
+packed in place by precompiled structs. Every unexpected, stale, mismatched or malformed frame is
+counted and never raises; the spec's trip conditions raise BridgeFault (a HALError), K consecutive
+missed cycles raise HALTimeout.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import can
+import numpy as np
+
+from ailc_hw.hal import Backend, HALError, HALTimeout
+
+from . import protocol as p
+from .calibration import Calibration, CalibrationError, from_pose
+from .config import CanConfig
+
+COUNTER_NAMES = ("cycles", "missed_cycles", "stale_frames", "pair_errors", "unexpected_ids",
+                 "malformed_frames", "bridge_clamps", "error_frames", "heartbeats")
+
+
+class BridgeFault(HALError):
+    """A trip condition of the spec: FAULT state, EMCY, bus-off / error-passive, stale heartbeat."""
+
+
+def open_bus(cfg: CanConfig) -> can.BusABC:
+    """The python-can way: explicit settings where given, python-can's config file and environment
+    (CAN_INTERFACE, CAN_CHANNEL, CAN_BITRATE) for what is left out."""
+    kwargs = {}
+    if cfg.interface is not None:
+        kwargs["interface"] = cfg.interface
+    if cfg.channel is not None:
+        kwargs["channel"] = cfg.channel
+    if cfg.bitrate is not None:
+        kwargs["bitrate"] = cfg.bitrate
+    if cfg.fd:
+        kwargs["fd"] = True
+        if cfg.data_bitrate is not None:
+            kwargs["data_bitrate"] = cfg.data_bitrate
+    try:
+        return can.Bus(**kwargs)
+    except (can.CanError, OSError, ValueError, ImportError) as exc:
+        raise HALError(f"cannot open CAN bus {kwargs or '(python-can defaults)'}: {exc}") from None
+
+
+class CanBridgeBackend(Backend):
+    name = "can"
+
+    def __init__(self, robot, cfg: CanConfig, rate_hz: float, bus: can.BusABC | None = None,
+                 calibration_path: str | Path | None = None):
+        super().__init__(robot.n)
+        if robot.n != 6:
+            raise ValueError("the v1 bridge carries exactly six joints")
+        self.robot = robot
+        self.cfg = cfg
+        self.ids = p.Ids(cfg.base_id, cfg.node_id)
+        self.rate_hz = float(rate_hz)
+        self.load = p.bus_load(rate_hz, cfg.bitrate or 1_000_000, cfg.heartbeat_period_ms / 1e3)
+        if self.load.worst > cfg.bus_load_ceiling:
+            raise HALError(f"CAN layout refused: worst-case bus load {self.load.describe()} exceeds "
+                           f"the ceiling {cfg.bus_load_ceiling:.0%} (bus_load_ceiling); lower "
+                           "rate_hz or raise the bitrate")
+        self._bus = bus
+        self._own_bus = bus is None
+        self.calibration_path = Path(calibration_path or cfg.calibration_file).expanduser()
+        self.calibration: Calibration | None = None
+        self._calibration_error: str | None = "the bridge was never opened"
+        self._offset = np.zeros(6, np.int64)
+        self._scale = robot.encoder_direction * 2.0 * np.pi / robot.counts_per_rev
+        self._cmd_a = can.Message(arbitration_id=self.ids.cmd_a, data=bytearray(8),
+                                  is_extended_id=False)
+        self._cmd_b = can.Message(arbitration_id=self.ids.cmd_b, data=bytearray(8),
+                                  is_extended_id=False)
+        self._fb_ids = self.ids.fb
+        self._tau = np.zeros(6)
+        self._ctrl = 0
+        self._seq = 0
+        self._pos = np.zeros(6, np.int64)
+        self._rel = np.zeros(6, np.int64)
+        self._q_last = np.zeros(6)
+        self._t_last = 0.0
+        self._consecutive_missed = 0
+        self.bridge_state = p.BOOT
+        self.bridge_fault = 0
+        self.bridge_flags = 0
+        self.rebooted = False
+        self._last_heartbeat = -np.inf
+        self.counters = dict.fromkeys(COUNTER_NAMES, 0)
+        self._timeout_s = cfg.receive_timeout_us * 1e-6
+        self._hb_limit = cfg.heartbeat_period_ms * 1e-3 * cfg.heartbeat_timeout_periods
+
+    # --- frames -----------------------------------------------------------------------------------
+    def _send_pair(self, seq: int, ctrl: int, tau: np.ndarray) -> None:
+        r = p.torque_to_raw
+        p.CMD.pack_into(self._cmd_a.data, 0, r(tau[0]), r(tau[1]), r(tau[2]), seq, ctrl)
+        p.CMD.pack_into(self._cmd_b.data, 0, r(tau[3]), r(tau[4]), r(tau[5]), seq, ctrl)
+        try:
+            self._bus.send(self._cmd_a)
+            self._bus.send(self._cmd_b)
+        except can.CanError as exc:
+            raise BridgeFault(f"CAN send failed: {exc}") from None
+
+    def _dispatch(self, msg: can.Message, seq: int) -> int:
+        """Handle one received frame; returns the FB bit (1, 2, 4) it completes for seq, else 0."""
+        c = self.counters
+        if msg.is_error_frame:
+            c["error_frames"] += 1
+            eid = msg.arbitration_id
+            passive = (eid & 0x04) and len(msg.data) > 1 and (msg.data[1] & 0x30)
+            if eid & 0x40:
+                raise BridgeFault("CAN bus-off (error frame)")
+            if passive:
+                raise BridgeFault("CAN controller error-passive (error frame)")
+            return 0
+        aid = msg.arbitration_id
+        data = msg.data
+        if aid in self._fb_ids:
+            if msg.dlc != 8 or len(data) != 8:
+                c["malformed_frames"] += 1
+                return 0
+            lo1, hi1, lo2, hi2, fseq, last = p.FB.unpack_from(data, 0)
+            if fseq != seq:
+                c["stale_frames"] += 1
+                return 0
+            k = self._fb_ids.index(aid)
+            self._pos[2 * k] = p.join24(lo1, hi1)
+            self._pos[2 * k + 1] = p.join24(lo2, hi2)
+            if k == 0:
+                self.bridge_state = last
+            elif k == 1:
+                self.bridge_flags = last
+                if last & p.FLAG_PAIR_ERROR:
+                    c["pair_errors"] += 1
+                if last & p.FLAG_CLAMPED:
+                    c["bridge_clamps"] += 1
+            else:
+                self.bridge_fault = last
+            return 1 << k
+        if aid == self.ids.heartbeat:
+            if msg.dlc != 1 or len(data) < 1:
+                c["malformed_frames"] += 1
+                return 0
+            c["heartbeats"] += 1
+            self._last_heartbeat = time.monotonic()
+            state = data[0]
+            if state == p.BOOT:
+                self.rebooted = True
+            self.heartbeat_state = state
+            return 0
+        if aid == self.ids.emcy:
+            if msg.dlc != 8 or len(data) != 8:
+                c["malformed_frames"] += 1
+                return 0
+            code, joint, state, detail, _, _ = p.EMCY.unpack_from(data, 0)
+            if code != 0:
+                name = p.FAULTS.get(code & 0xFF, f"code 0x{code:04x}")
+                where = f" on joint {joint}" if joint else ""
+                raise BridgeFault(f"bridge EMCY 0x{code:04x}: {name}{where} (detail {detail})")
+            return 0
+        c["unexpected_ids"] += 1
+        return 0
+
+    def _exchange(self, ctrl: int, tau: np.ndarray) -> bool:
+        """Send one pair and wait for its three feedback frames; True when complete in time."""
+        seq = self._seq
+        self._send_pair(seq, ctrl, tau)
+        self._seq = (seq + 1) & 0xFF
+        deadline = time.perf_counter() + self._timeout_s
+        got = 0
+        recv = self._bus.recv
+        while got != 7:
+            remaining = deadline - time.perf_counter()
+            if remaining <= 0.0:
+                break
+            msg = recv(remaining)
+            if msg is None:
+                break
+            got |= self._dispatch(msg, seq)
+        self.counters["cycles"] += 1
+        return got == 7
+
+    def _check_alive(self) -> None:
+        if self.bridge_state == p.FAULT:
+            raise BridgeFault(f"bridge in FAULT: {p.FAULTS.get(self.bridge_fault, self.bridge_fault)}")
+        if time.monotonic() - self._last_heartbeat > self._hb_limit:
+            raise BridgeFault(f"bridge heartbeat older than {self._hb_limit * 1e3:.0f} ms")
+
+    def _wait_state(self, want: int, ctrl: int, what: str) -> None:
+        end = time.monotonic() + self.cfg.open_timeout_s
+        zero = np.zeros(6)
+        while time.monotonic() < end:
+            if self._exchange(ctrl, zero) and self.bridge_state == want:
+                return
+            if self.bridge_state == p.FAULT and want != p.FAULT and not ctrl & p.CTRL_FAULT_RESET:
+                break
+        raise HALError(f"bridge did not reach {p.STATE_NAMES[want]} ({what}); it reports "
+                       f"{p.STATE_NAMES.get(self.bridge_state, self.bridge_state)}, fault "
+                       f"{p.FAULTS.get(self.bridge_fault, self.bridge_fault)}")
+
+    def counts_to_rad(self, counts: np.ndarray, out: np.ndarray) -> None:
+        np.subtract(counts, self._offset, out=self._rel)
+        np.multiply(self._rel, self._scale, out=out)
+
+    # --- lifecycle ----------------------------------------------------------------------------------
+    def _open(self) -> None:
+        if self._bus is None:
+            self._bus = open_bus(self.cfg)
+        end = time.monotonic() + self.cfg.open_timeout_s
+        while time.monotonic() < end and self._last_heartbeat == -np.inf:
+            msg = self._bus.recv(0.05)
+            if msg is not None:
+                self._dispatch(msg, -1)
+        if self._last_heartbeat == -np.inf:
+            self._shutdown_bus()
+            raise HALError(f"no heartbeat from bridge node {self.ids.node} (0x{self.ids.heartbeat:03x})"
+                           f" within {self.cfg.open_timeout_s} s: check wiring, bitrate and power")
+        if self.bridge_state == p.FAULT or getattr(self, "heartbeat_state", None) == p.FAULT:
+            self._wait_state(p.DISABLED, 0, "fault reset: low")
+            self._wait_state(p.DISABLED, p.CTRL_FAULT_RESET, "fault reset")
+        self._wait_state(p.DISABLED, 0, "open")
+        self.counts[:] = self._pos
+        # judged once, on the counts at open: later jumps are the simulator's resets, or motion
+        self._calibration_error = None
+        try:
+            self.load_calibration()
+        except CalibrationError as exc:
+            self._calibration_error = str(exc)
+
+    def load_calibration(self) -> None:
+        """Refuse unless a calibration exists and the counters have not restarted since."""
+        self.calibration = Calibration.load(self.calibration_path)
+        if self.rebooted:
+            raise CalibrationError("the bridge sent a BOOT heartbeat: it rebooted and its counters "
+                                   "restarted; run `ailc-hw calibrate --backend can` again")
+        jump = np.abs(self._pos - np.asarray(self.calibration.last_counts))
+        if np.any(jump > self.cfg.discontinuity_counts):
+            j = int(np.argmax(jump))
+            raise CalibrationError(
+                f"encoder counter discontinuity on joint {j + 1} ({int(jump[j])} counts since the "
+                "last clean close): the bridge rebooted or the arm was moved unpowered; hold the arm"
+                " at the reference pose and run `ailc-hw calibrate --backend can` again")
+        self._offset[:] = self.calibration.zero_offset_counts
+
+    def _enable(self) -> None:
+        if self._calibration_error:
+            raise HALError(f"enable refused: {self._calibration_error}")
+        if self.rebooted:
+            raise HALError("enable refused: the bridge sent a BOOT heartbeat since the calibration "
+                           "was checked (it rebooted); run `ailc-hw calibrate --backend can` again")
+        self._check_alive()
+        self._wait_state(p.ENABLED, p.CTRL_ENABLE, "enable")
+        self._tau[:] = 0.0
+        self._ctrl = p.CTRL_ENABLE
+        self._consecutive_missed = 0
+
+    def _read(self, q_out: np.ndarray) -> float:
+        t = time.monotonic()
+        ok = self._exchange(self._ctrl, self._tau)
+        self._check_alive()
+        if ok:
+            self._consecutive_missed = 0
+            self.counts[:] = self._pos
+            self.counts_to_rad(self._pos, q_out)
+            self._q_last[:] = q_out
+            self._t_last = t
+            return t
+        self.counters["missed_cycles"] += 1
+        self._consecutive_missed += 1
+        if self._consecutive_missed >= self.cfg.max_missed_cycles:
+            raise HALTimeout(f"{self._consecutive_missed} consecutive cycles without complete "
+                             f"feedback within {self.cfg.receive_timeout_us:g} us")
+        q_out[:] = self._q_last  # the last sample, with its old time stamp: never passed as fresh
+        return self._t_last
+
+    def _write(self, tau: np.ndarray) -> None:
+        if self.bridge_state != p.ENABLED:
+            raise HALError("torque refused: the bridge does not report ENABLED")
+        self._tau[:] = tau  # sent by the next read, at the next deadline
+
+    def _disable(self) -> None:
+        """Zero torque with ENABLE clear, now, until the bridge reports DISABLED (or gives up)."""
+        self._tau[:] = 0.0
+        self._ctrl = 0
+        if self._bus is None:
+            return
+        zero = np.zeros(6)
+        for _ in range(3):
+            try:
+                if self._exchange(0, zero) and self.bridge_state != p.ENABLED:
+                    break
+            except HALError:
+                continue  # a fault on the way out: keep sending zero with ENABLE clear
+
+    def _close(self) -> None:
+        if self.calibration is not None and self._bus is not None:
+            self.calibration.last_counts = [int(v) for v in self._pos]
+            self.calibration.save(self.calibration_path)
+        self._shutdown_bus()
+
+    def _shutdown_bus(self) -> None:
+        if self._bus is not None and self._own_bus:
+            self._bus.shutdown()
+        if self._own_bus:
+            self._bus = None
+
+    # --- calibration ----------------------------------------------------------------------------------
+    def calibrate(self) -> Calibration:
+        """Record zero offsets with the arm held at cfg.calibration_pose_deg (drives disabled)."""
+        if self.state.value == "closed":
+            self.open()
+        self._exchange(0, np.zeros(6))
+        cal = from_pose(
+            self.robot, self._pos.copy(), self.cfg.calibration_pose_deg,
+            {"base_id": self.cfg.base_id, "node_id": self.cfg.node_id,
+             "channel": self.cfg.channel, "interface": self.cfg.interface})
+        cal.save(self.calibration_path)
+        self.calibration = cal
+        return cal
+
+    def counter_snapshot(self) -> dict:
+        return dict(self.counters)

@@ -1,0 +1,58 @@
+"""Zero offsets of the bridge's encoder counters, and the evidence that they still hold.
+
+The bridge's counters start at zero wherever the arm is at power-up. `ailc-hw calibrate` records,
+with the arm held at the documented reference pose, the offset between counts and joint angles.
+Every clean close stores the last counts: if the counters restart (bridge reboot), the next open
+sees a discontinuity and refuses to enable."""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ailc_hw.persist import atomic_write_json
+
+
+class CalibrationError(RuntimeError):
+    pass
+
+
+@dataclass
+class Calibration:
+    zero_offset_counts: list[int]
+    pose_deg: list[float]
+    counts_at_calibration: list[int]
+    last_counts: list[int]
+    created: str
+    bridge: dict
+
+    @classmethod
+    def load(cls, path: Path) -> "Calibration":
+        path = Path(path).expanduser()
+        if not path.exists():
+            raise CalibrationError(
+                f"no calibration at {path}: hold the arm at the reference pose (can.yaml "
+                "calibration_pose_deg) and run `ailc-hw calibrate --backend can`")
+        try:
+            return cls(**json.loads(path.read_text()))
+        except (ValueError, TypeError) as exc:
+            raise CalibrationError(f"{path}: unreadable calibration ({exc}); run `ailc-hw "
+                                   "calibrate --backend can` again") from None
+
+    def save(self, path: Path) -> None:
+        path = Path(path).expanduser()
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write_json(path, asdict(self))
+
+
+def from_pose(robot, counts: np.ndarray, pose_deg, bridge: dict) -> Calibration:
+    """Offsets such that counts = direction * q * cpr / 2 pi + offset at the reference pose."""
+    ideal = robot.rad_to_counts(np.radians(pose_deg))
+    offset = np.asarray(counts, np.int64) - ideal
+    return Calibration([int(v) for v in offset], [float(v) for v in pose_deg],
+                       [int(v) for v in counts], [int(v) for v in counts],
+                       time.strftime("%Y-%m-%dT%H:%M:%S"), bridge)

@@ -1,0 +1,255 @@
+"""The A465 CAN bridge emulated per spec v1 on a python-can bus, backed by the analytic plant.
+
+State machine (BOOT -> DISABLED -> ENABLED, FAULT), the command-pair protocol with seq checks,
+feedback sampled on CMD_B, the bridge's own torque clamp, heartbeat, EMCY, the command watchdog,
+and fault injection. Two drives: ``lockstep`` (LockstepBus pumps the emulator on every host send
+and receive: deterministic, for tests) and ``thread`` (answers in real time from its own thread).
+
+Spec note: the watchdog is armed only in ENABLED. The spec says "any -> FAULT" on a watchdog
+expiry; read literally, a bridge would fault 5 ms after power-up, before any host exists.
+In lockstep the bridge's time is the host's pairs, so the watchdog (a wall-clock matter) is off
+there (watchdog_s=None); the thread drive keeps it.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from dataclasses import dataclass
+
+import can
+import numpy as np
+
+from drivers.a465_bridge import protocol as p
+
+from .backend import SimBackend
+
+
+@dataclass
+class BridgeFault:
+    """An injected bridge fault: kind at pair index `at` for `count` pairs."""
+
+    kind: str  # drop_feedback, delay_feedback, stale_seq, corrupt_dlc, silent, fault, error_frame
+    at: int
+    count: int = 1
+    value: int = 0  # fault code for `fault`, error-frame id for `error_frame`
+
+
+class BridgeEmulator:
+    def __init__(self, bus: can.BusABC, sim: SimBackend, ids: p.Ids = p.Ids(),
+                 watchdog_s: float | None = 0.005, heartbeat_s: float = 0.1, faults=()):
+        self.bus = bus
+        self.sim = sim
+        self.ids = ids
+        self.watchdog_s = watchdog_s
+        self.heartbeat_s = heartbeat_s
+        self.faults = list(faults)
+        self.state = p.BOOT
+        self.fault = 0
+        self.flags_next = 0
+        self.pairs = 0  # valid pairs processed (the emulator's cycle index)
+        self.seq_errors = 0
+        self.applied = np.zeros(6)  # torque the amplifiers hold [N m]
+        self.tau_limit = sim.robot.tau_max.copy()
+        self._a = None  # (seq, ctrl, raw taus) of the latest CMD_A
+        self._prev_ctrl = 0
+        self._was_enabled = False
+        self._q = np.zeros(6)
+        self._zero_counts = np.zeros(6, np.int64)
+        self._last_pair = time.monotonic()
+        self._last_hb = -np.inf
+        self._delayed: list[can.Message] = []
+        self.sent: list[can.Message] = []  # every frame this bridge sent (for tests)
+        self.received = 0
+        self._lock = threading.Lock()
+        self._thread = None
+        self._stop = threading.Event()
+
+    # --- power ----------------------------------------------------------------------------------
+    def power_up(self) -> None:
+        """Counters restart at zero wherever the arm is; BOOT -> DISABLED; first heartbeat."""
+        if self.sim.state.value == "closed":
+            self.sim.open()
+        self.sim.enable()  # the plant always runs; the bridge decides what torque it sees
+        self.sim.read_encoders(self._q)
+        self._zero_counts[:] = self.sim.counts
+        self.state = p.DISABLED
+        self.fault = 0
+        self.applied[:] = 0.0
+        self._last_pair = time.monotonic()
+        self._heartbeat(force=True)
+
+    def counts(self) -> np.ndarray:
+        return self.sim.counts - self._zero_counts
+
+    # --- drives ---------------------------------------------------------------------------------
+    def service(self) -> None:
+        """Process everything waiting on the bus; heartbeat and watchdog by the wall clock."""
+        with self._lock:
+            while True:
+                msg = self.bus.recv(0.0)
+                if msg is None:
+                    break
+                self._on_frame(msg)
+            self._heartbeat()
+            self._watchdog()
+
+    def _watchdog(self) -> None:
+        if (self.watchdog_s is not None and self.state == p.ENABLED
+                and time.monotonic() - self._last_pair > self.watchdog_s):
+            self._enter_fault(1)
+
+    def start_thread(self) -> None:
+        def run():
+            while not self._stop.is_set():
+                msg = self.bus.recv(0.0005)
+                with self._lock:
+                    if msg is not None:
+                        self._on_frame(msg)
+                    self._heartbeat()
+                    self._watchdog()
+
+        self._thread = threading.Thread(target=run, name="bridge-emulator", daemon=True)
+        self._thread.start()
+
+    def stop_thread(self) -> None:
+        self._stop.set()
+        if self._thread is not None:
+            self._thread.join(1.0)
+
+    # --- protocol -------------------------------------------------------------------------------
+    def _active(self, kind: str) -> BridgeFault | None:
+        for f in self.faults:
+            if f.kind == kind and f.at <= self.pairs < f.at + f.count:
+                return f
+        return None
+
+    def _send(self, aid: int, data: bytes, dlc: int | None = None) -> None:
+        msg = can.Message(arbitration_id=aid, data=data, is_extended_id=False,
+                          dlc=len(data) if dlc is None else dlc)
+        self.sent.append(msg)
+        self.bus.send(msg)
+
+    def _heartbeat(self, force: bool = False) -> None:
+        now = time.monotonic()
+        if self._active("silent"):
+            return
+        if force or now - self._last_hb >= self.heartbeat_s:
+            self._last_hb = now
+            self._send(self.ids.heartbeat, p.HEARTBEAT.pack(self.state))
+
+    def _emcy(self, code: int, joint: int = 0, detail: int = 0) -> None:
+        self._send(self.ids.emcy, p.EMCY.pack(code, joint, self.state, detail, 0, 0))
+
+    def _enter_fault(self, code: int) -> None:
+        self.state = p.FAULT
+        self.fault = code
+        self.applied[:] = 0.0
+        self._emcy(p.EMCY_GENERIC | code)
+
+    def _on_frame(self, msg: can.Message) -> None:
+        self.received += 1
+        if msg.is_error_frame or msg.arbitration_id not in (self.ids.cmd_a, self.ids.cmd_b):
+            return
+        if msg.dlc != 8:
+            return
+        t1, t2, t3, seq, ctrl = p.CMD.unpack_from(msg.data, 0)
+        if msg.arbitration_id == self.ids.cmd_a:
+            self._a = (seq, ctrl, (t1, t2, t3))
+            return
+        if self._active("silent"):
+            return
+        valid = self._a is not None and self._a[0] == seq and self._a[1] == ctrl
+        if not valid:
+            self.flags_next |= p.FLAG_PAIR_ERROR
+            self.seq_errors += 1
+            if self.seq_errors >= 8 and self.state != p.FAULT:
+                self._enter_fault(7)
+            self._feedback(seq)  # answered with the CMD_B's seq; previous torques kept
+            return
+        self.seq_errors = 0
+        self._last_pair = time.monotonic()
+        raw = np.array(self._a[2] + (t1, t2, t3), float) * p.TORQUE_LSB_NM
+        self._transition(ctrl)
+        injected = self._active("fault")
+        if injected and self.state != p.FAULT:
+            self._enter_fault(injected.value or 3)
+        # sample on CMD_B's arrival, then hold the (clamped) torques for the next period
+        self._feedback(seq)
+        if self.state == p.ENABLED and self._was_enabled:
+            clamped = np.clip(raw, -self.tau_limit, self.tau_limit)
+            if np.any(clamped != raw):
+                self.flags_next |= p.FLAG_CLAMPED
+            self.applied[:] = clamped
+        else:
+            self.applied[:] = 0.0
+        self.sim.write_torques(self.applied)
+        self.sim.read_encoders(self._q)
+        self.pairs += 1
+        err = self._active("error_frame")
+        if err:
+            self.bus.send(can.Message(arbitration_id=err.value or 0x40, is_error_frame=True,
+                                      data=bytes(8)))
+
+    def _transition(self, ctrl: int) -> None:
+        rising_reset = ctrl & p.CTRL_FAULT_RESET and not self._prev_ctrl & p.CTRL_FAULT_RESET
+        self._prev_ctrl = ctrl
+        self._was_enabled = self.state == p.ENABLED
+        if self.state == p.FAULT:
+            if rising_reset:
+                self.state = p.DISABLED
+                self.fault = 0
+                self._emcy(0x0000)
+            return
+        if ctrl & p.CTRL_QUICK_STOP or not ctrl & p.CTRL_ENABLE:
+            self.state = p.DISABLED
+        elif self.state == p.DISABLED:
+            self.state = p.ENABLED  # torques are applied from the next valid pair on
+
+    def _feedback(self, seq: int) -> None:
+        counts = self.counts()
+        fseq = (seq - 1) & 0xFF if self._active("stale_seq") else seq
+        frames = []
+        for k, last in enumerate((self.state, self.flags_next, self.fault)):
+            lo1, hi1 = p.split24(int(counts[2 * k]))
+            lo2, hi2 = p.split24(int(counts[2 * k + 1]))
+            frames.append((self.ids.fb[k], p.FB.pack(lo1, hi1, lo2, hi2, fseq, last)))
+        self.flags_next = 0
+        if self._active("corrupt_dlc"):
+            frames[1] = (frames[1][0], frames[1][1][:7])
+        if self._active("drop_feedback"):
+            frames.pop(2)
+        delayed = self._delayed
+        self._delayed = []
+        for m in delayed:  # a delayed frame arrives a cycle late: stale for the host
+            self.sent.append(m)
+            self.bus.send(m)
+        if self._active("delay_feedback"):
+            self._delayed = [can.Message(arbitration_id=a, data=d, is_extended_id=False)
+                             for a, d in frames]
+            return
+        for aid, data in frames:
+            self._send(aid, data)
+
+
+class LockstepBus(can.BusABC):
+    """The host's bus for lockstep emulation: every send and receive first lets the emulator
+    process what is on the wire, so a whole experiment is deterministic in one thread."""
+
+    def __init__(self, inner: can.BusABC, emulator: BridgeEmulator):
+        super().__init__(channel=inner.channel_info)
+        self.inner = inner
+        self.emulator = emulator
+        self.channel_info = f"lockstep({inner.channel_info})"
+
+    def send(self, msg, timeout=None):
+        self.inner.send(msg, timeout)
+        self.emulator.service()
+
+    def _recv_internal(self, timeout):
+        self.emulator.service()
+        return self.inner.recv(timeout), False
+
+    def shutdown(self):
+        super().shutdown()
+        self.inner.shutdown()

@@ -1,0 +1,66 @@
+"""The whole CAN path without hardware: the real driver on one end of a python-can bus, the
+emulated bridge (backed by the analytic plant) on the other."""
+
+from __future__ import annotations
+
+import can
+
+from drivers.a465_bridge import protocol as p
+from drivers.a465_bridge.backend import CanBridgeBackend
+
+from .backend import SimBackend
+from .bridge_emulator import BridgeEmulator, LockstepBus
+
+
+class SimulatedBridgeBackend(CanBridgeBackend):
+    """The CAN driver, unchanged, plus the simulator's controls (exact resets, per-trial noise and
+    faults) reached through the emulated bridge, so the paper experiment can run through the CAN
+    path with the same resets as the sim backend."""
+
+    name = "can (emulated bridge)"
+
+    def __init__(self, robot, cfg, rate_hz, bus, emulator: BridgeEmulator, calibration_path):
+        super().__init__(robot, cfg, rate_hz, bus=bus, calibration_path=calibration_path)
+        self.emulator = emulator
+
+    def set_state(self, q, qd) -> None:
+        self.emulator.sim.set_state(q, qd)
+        self.emulator.sim.read_encoders(self.emulator._q)
+
+    def start_trial(self, k: int, cycles: int) -> None:
+        self.emulator.sim.start_trial(k, cycles)
+
+    def warm_up(self) -> None:
+        self.emulator.sim.warm_up()
+
+    def hold_arm_at(self, q) -> None:
+        """The operator holds the arm at q (calibration): place it there at rest."""
+        self.set_state(q, [0.0] * len(q))
+
+    def release(self) -> None:
+        """End of the process: stop the emulator and shut both ends of the virtual bus down.
+        (close() keeps the bus, so calibrate-then-run reuses the same emulated bridge.)"""
+        self.emulator.stop_thread()
+        for bus in (self._bus, self.emulator.bus):
+            if bus is not None:
+                bus.shutdown()
+
+
+def simulated_can(robot, exp, cfg, channel: str, calibration_path, drive: str = "lockstep",
+                  bridge_faults=(), watchdog_s: float = 0.005):
+    """Build (driver, emulator) on a python-can virtual channel; the bridge is powered up."""
+    ids = p.Ids(cfg.base_id, cfg.node_id)
+    dt = 1.0 / exp.rate_hz
+    sim = SimBackend(robot, exp.plant, dt, clock="virtual" if drive == "lockstep" else "wall")
+    bridge_bus = can.Bus(interface="virtual", channel=channel)
+    host_bus = can.Bus(interface="virtual", channel=channel)
+    emulator = BridgeEmulator(bridge_bus, sim, ids, heartbeat_s=cfg.heartbeat_period_ms / 1e3,
+                              watchdog_s=None if drive == "lockstep" else watchdog_s,
+                              faults=bridge_faults)
+    emulator.power_up()
+    if drive == "lockstep":
+        host_bus = LockstepBus(host_bus, emulator)
+    else:
+        emulator.start_thread()
+    driver = SimulatedBridgeBackend(robot, cfg, exp.rate_hz, host_bus, emulator, calibration_path)
+    return driver, emulator
