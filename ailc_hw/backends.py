@@ -48,9 +48,13 @@ def build(name: str, args, exp, robot, out_dir: Path):
 
         from sim_backend.can_sim import simulated_can
 
+        from sim_backend.bridge_emulator import parse_bridge_fault
+
         path = Path(calibration or Path(out_dir) / "calibration.json")
         drive = "lockstep" if pacing == "none" else "thread"
-        driver, _ = simulated_can(robot, exp, cfg, cfg.channel, path, drive=drive)
+        faults = [parse_bridge_fault(s) for s in getattr(args, "bridge_faults", None) or []]
+        driver, _ = simulated_can(robot, exp, cfg, cfg.channel, path, drive=drive,
+                                  bridge_faults=faults)
         driver.open()
         driver.hold_arm_at(np.radians(cfg.calibration_pose_deg))
         driver.calibrate()

@@ -36,6 +36,11 @@ def _add_can(p: argparse.ArgumentParser) -> None:
     g.add_argument("--bridge", choices=["sim"], default=None,
                    help="sim: an emulated bridge backed by the analytic plant on a virtual bus "
                    "(the whole CAN path, no hardware)")
+    g.add_argument("--bridge-fault", action="append", default=[], metavar="KIND:AT[:COUNT[:VALUE]]",
+                   dest="bridge_faults",
+                   help="with --bridge sim: inject drop_feedback, delay_feedback, stale_seq, "
+                   "corrupt_dlc, silent, fault (VALUE = fault code) or error_frame (VALUE = error id) "
+                   "at CMD_B number AT (repeatable)")
     g.add_argument("--calibration", type=Path, default=None,
                    help="calibration file (default: can.yaml calibration_file; with --bridge sim "
                    "one is taken in-process into the run directory)")

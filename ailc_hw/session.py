@@ -172,6 +172,10 @@ class Session:
             self.supervisor.info[:2] = (0, 0.0)
         return self.supervisor.trip(code, timing.last_slot, phase, timing.backend_error)
 
+    def _backend_counters(self) -> dict:
+        snap = getattr(self.backend, "counter_snapshot", None)
+        return snap() if snap else {}
+
     def _estimate_w(self, qbar: np.ndarray) -> np.ndarray:
         lcfg = self.exp.learning
         if lcfg.w_estimator == "dirty_derivative":
@@ -222,6 +226,7 @@ class Session:
                     if exp.reset.mode != "move":
                         self.backend.enable()
                     log_start = (k, lhs)
+                    counters_before = self._backend_counters()
                     wall = time.perf_counter()
                     code = run_cycles(self.backend, ctl.cycle, ctl.slots, self.dt, self.pacing,
                                       timing, q, tau, exp.realtime.spin_us, self.stop, self.policy)
@@ -235,6 +240,10 @@ class Session:
                      "supervisor_clamps": self.supervisor.clamps,
                      "torque_clamps": int(getattr(self.backend, "clamp_count", 0)),
                      "wall_s": round(wall, 4), **timing.statistics()}
+            counters = self._backend_counters()
+            if counters:
+                stats["backend_counters"] = {key: counters[key] - counters_before.get(key, 0)
+                                             for key in counters}
             if code:
                 trip = self._trip(code, timing, "trial")
                 log.error("set %s trial k=%d: %s", tset.name, k, trip)

@@ -30,9 +30,28 @@ class BridgeFault:
     """An injected bridge fault: kind at pair index `at` for `count` pairs."""
 
     kind: str  # drop_feedback, delay_feedback, stale_seq, corrupt_dlc, silent, fault, error_frame
-    at: int
+    at: int  # index of the CMD_B frame (counted from power-up) it starts at
     count: int = 1
     value: int = 0  # fault code for `fault`, error-frame id for `error_frame`
+
+
+FAULT_KINDS = ("drop_feedback", "delay_feedback", "stale_seq", "corrupt_dlc", "silent", "fault",
+               "error_frame")
+
+
+def parse_bridge_fault(spec: str) -> BridgeFault:
+    """--bridge-fault KIND:AT[:COUNT[:VALUE]]"""
+    from ailc_hw.config.base import ConfigError
+
+    parts = spec.split(":")
+    try:
+        if parts[0] not in FAULT_KINDS or len(parts) < 2:
+            raise ValueError
+        return BridgeFault(parts[0], int(parts[1]), int(parts[2]) if len(parts) > 2 else 1,
+                           int(parts[3], 0) if len(parts) > 3 else 0)
+    except ValueError:
+        raise ConfigError(f"--bridge-fault {spec!r}: expected KIND:AT[:COUNT[:VALUE]], KIND one of "
+                          f"{', '.join(FAULT_KINDS)}") from None
 
 
 class BridgeEmulator:
@@ -47,7 +66,8 @@ class BridgeEmulator:
         self.state = p.BOOT
         self.fault = 0
         self.flags_next = 0
-        self.pairs = 0  # valid pairs processed (the emulator's cycle index)
+        self.pairs = 0  # valid pairs processed
+        self.cmd_b_seen = -1  # index of the latest CMD_B (faults are scheduled on it)
         self.seq_errors = 0
         self.applied = np.zeros(6)  # torque the amplifiers hold [N m]
         self.tau_limit = sim.robot.tau_max.copy()
@@ -70,7 +90,8 @@ class BridgeEmulator:
         """Counters restart at zero wherever the arm is; BOOT -> DISABLED; first heartbeat."""
         if self.sim.state.value == "closed":
             self.sim.open()
-        self.sim.enable()  # the plant always runs; the bridge decides what torque it sees
+        if self.sim.state.value != "enabled":
+            self.sim.enable()  # the plant always runs; the bridge decides what torque it sees
         self.sim.read_encoders(self._q)
         self._zero_counts[:] = self.sim.counts
         self.state = p.DISABLED
@@ -120,7 +141,7 @@ class BridgeEmulator:
     # --- protocol -------------------------------------------------------------------------------
     def _active(self, kind: str) -> BridgeFault | None:
         for f in self.faults:
-            if f.kind == kind and f.at <= self.pairs < f.at + f.count:
+            if f.kind == kind and f.at <= self.cmd_b_seen < f.at + f.count:
                 return f
         return None
 
@@ -157,6 +178,7 @@ class BridgeEmulator:
         if msg.arbitration_id == self.ids.cmd_a:
             self._a = (seq, ctrl, (t1, t2, t3))
             return
+        self.cmd_b_seen += 1
         if self._active("silent"):
             return
         valid = self._a is not None and self._a[0] == seq and self._a[1] == ctrl

@@ -1,0 +1,58 @@
+"""Driver + emulated bridge on a virtual channel of its own, for the CAN tests."""
+
+import itertools
+from pathlib import Path
+
+import can
+import numpy as np
+
+from ailc_hw.config.base import load_model
+from ailc_hw.config.experiment import load_experiment
+from drivers.a465_bridge.config import CanConfig
+from sim_backend.bridge_emulator import BridgeFault
+from sim_backend.can_sim import simulated_can
+
+CONFIGS = Path(__file__).resolve().parents[1] / "configs"
+_counter = itertools.count()
+
+
+def channel(name: str) -> str:
+    return f"test-{name}-{next(_counter)}"
+
+
+def can_cfg(**updates):
+    cfg = load_model(CanConfig, CONFIGS / "can.yaml")
+    return cfg.model_copy(update={"interface": "virtual", **updates})
+
+
+class Sniffer:
+    """A third node on the channel that records every frame (like candump)."""
+
+    def __init__(self, ch):
+        self.bus = can.Bus(interface="virtual", channel=ch)
+        self.frames = []
+
+    def drain(self):
+        while (m := self.bus.recv(0.0)) is not None:
+            self.frames.append(m)
+        return self.frames
+
+    def close(self):
+        self.bus.shutdown()
+
+
+def rig(tmp_path, name, faults=(), drive="lockstep", calibrate=True, exp_overrides=None,
+        **cfg_updates):
+    exp, robot = load_experiment(CONFIGS / "paper.yaml", exp_overrides or {})
+    cfg = can_cfg(**cfg_updates)
+    ch = channel(name)
+    sniffer = Sniffer(ch)
+    faults = [BridgeFault(**f) if isinstance(f, dict) else f for f in faults]
+    drv, emu = simulated_can(robot, exp, cfg, ch, Path(tmp_path) / "cal.json", drive=drive,
+                             bridge_faults=faults)
+    if calibrate:
+        drv.open()
+        drv.hold_arm_at(np.zeros(6))
+        drv.calibrate()
+        drv.close()
+    return exp, robot, drv, emu, sniffer

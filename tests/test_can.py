@@ -1,0 +1,302 @@
+"""The CAN driver against the emulated bridge on python-can's virtual bus (one channel per test)."""
+
+import json
+
+import cantools
+import numpy as np
+import pytest
+
+from ailc_hw.hal import HALError, HALState, HALTimeout
+from drivers.a465_bridge import protocol as p
+from drivers.a465_bridge.backend import BridgeFault, CanBridgeBackend
+
+from can_helpers import CONFIGS, can_cfg, rig
+
+DBC = cantools.database.load_file(str(CONFIGS / "a465-bridge.dbc"))
+
+
+def state_of(frames):
+    """Bridge state reported by each FB_A frame, in bus order, with the frame index."""
+    return [(i, m.data[7]) for i, m in enumerate(frames) if m.arbitration_id == 0x110]
+
+
+def cmd_torques(m):
+    return p.CMD.unpack_from(m.data, 0)[:3]
+
+
+def test_handshake_boot_to_enabled_and_back_never_torque_before_enabled(tmp_path):
+    exp, robot, drv, emu, sniff = rig(tmp_path, "handshake")
+    try:
+        drv.open()
+        assert drv.bridge_state == p.DISABLED and drv.state is HALState.OPEN
+        with pytest.raises(HALError):
+            drv.write_torques(np.ones(6))
+        drv.set_state(np.radians(exp.reference.ik_seed_deg), np.zeros(6))
+        drv.enable()
+        assert drv.bridge_state == p.ENABLED and emu.state == p.ENABLED
+        q = np.zeros(6)
+        for _ in range(50):
+            drv.read_encoders(q)
+            drv.write_torques(robot.gravity(q) + 0.5)
+        drv.disable()
+        assert emu.state == p.DISABLED and np.all(emu.applied == 0)
+        drv.close()
+        frames = sniff.drain()
+    finally:
+        drv.release()
+        sniff.close()
+    first_enabled = next(i for i, s in state_of(frames) if s == p.ENABLED)
+    for m in frames[:first_enabled]:
+        if m.arbitration_id in (0x100, 0x101):
+            assert cmd_torques(m) == (0, 0, 0), "non-zero torque on the bus before ENABLED"
+    assert any(cmd_torques(m) != (0, 0, 0) for m in frames if m.arbitration_id == 0x100)
+    # the last command frames on the bus: zero torque, ENABLE clear
+    last_cmds = [m for m in frames if m.arbitration_id in (0x100, 0x101)][-2:]
+    for m in last_cmds:
+        t1, t2, t3, seq, ctrl = p.CMD.unpack_from(m.data, 0)
+        assert (t1, t2, t3) == (0, 0, 0) and not ctrl & p.CTRL_ENABLE
+    assert state_of(frames)[-1][1] == p.DISABLED
+
+
+def test_driver_packing_agrees_with_the_dbc_field_by_field():
+    rng = np.random.default_rng(5)
+    for _ in range(200):
+        tau = rng.uniform(-327, 327, 3)
+        seq, ctrl = int(rng.integers(0, 256)), int(rng.integers(0, 8))
+        data = p.CMD.pack(*[p.torque_to_raw(t) for t in tau], seq, ctrl)
+        d = DBC.decode_message("CMD_A", data, scaling=True)
+        assert np.allclose([d["tau1"], d["tau2"], d["tau3"]], np.round(tau, 2), atol=1e-9)
+        assert d["seq"] == seq and d["ctrl_enable"] == ctrl & 1
+        assert d["ctrl_fault_reset"] == (ctrl >> 1) & 1 and d["ctrl_quick_stop"] == (ctrl >> 2) & 1
+        pos = rng.integers(p.INT24_MIN, p.INT24_MAX + 1, 2)
+        lo1, hi1 = p.split24(int(pos[0]))
+        lo2, hi2 = p.split24(int(pos[1]))
+        fb = p.FB.pack(lo1, hi1, lo2, hi2, seq, 2)
+        e = DBC.decode_message("FB_A", fb)
+        assert (e["pos1"], e["pos2"], e["seq"]) == (pos[0], pos[1], seq)
+        assert DBC.encode_message("FB_A", {"pos1": int(pos[0]), "pos2": int(pos[1]), "seq": seq,
+                                            "state": 2}) == fb
+        lo, hi, _, _, _, _ = p.FB.unpack_from(fb, 0)
+        assert p.join24(lo, hi) == pos[0]
+    em = p.EMCY.pack(0x1003, 4, 3, 77, 0, 0)
+    assert DBC.decode_message("EMCY", em) == {"code": 0x1003, "joint": 4, "state": 3, "detail": 77}
+    assert DBC.get_message_by_name("HEARTBEAT").frame_id == p.Ids().heartbeat
+    assert [m.frame_id for m in DBC.messages[:5]] == [0x100, 0x101, 0x110, 0x111, 0x112]
+
+
+def test_bus_load_figures_and_a_layout_over_the_ceiling_is_refused(robot):
+    load = p.bus_load(1000, 1_000_000)
+    assert load.nominal == pytest.approx(0.556, abs=0.001)  # spec: 56 %
+    assert load.worst == pytest.approx(0.676, abs=0.001)  # spec: 68 %
+    with pytest.raises(HALError) as e:
+        CanBridgeBackend(robot, can_cfg(), rate_hz=1300.0)
+    assert "87.8% worst case at 1300 Hz" in str(e.value) and "ceiling 80%" in str(e.value)
+    CanBridgeBackend(robot, can_cfg(bitrate=1_000_000), rate_hz=1000.0)  # 68 % is fine
+
+
+def run_cycles_until_trip(drv, robot, cycles=200):
+    q = np.zeros(6)
+    for i in range(cycles):
+        drv.read_encoders(q)
+        drv.write_torques(robot.gravity(q))
+    return q
+
+
+@pytest.mark.parametrize("kind, count, counter, trips", [
+    ("drop_feedback", 1, "missed_cycles", False),
+    ("drop_feedback", 3, "missed_cycles", True),  # K = 3 consecutive missed cycles trip
+    ("delay_feedback", 1, "stale_frames", False),
+    ("stale_seq", 1, "stale_frames", False),
+    ("corrupt_dlc", 1, "malformed_frames", False),
+    ("silent", 5, "missed_cycles", True),
+])
+def test_feedback_faults_are_counted_or_trip_within_k_cycles(tmp_path, kind, count, counter, trips):
+    exp, robot, drv, emu, sniff = rig(tmp_path, kind, faults=[{"kind": kind, "at": 40,
+                                                               "count": count}])
+    try:
+        drv.open()
+        drv.set_state(np.radians(exp.reference.ik_seed_deg), np.zeros(6))
+        drv.enable()
+        q = np.zeros(6)
+        tripped_at = None
+        for i in range(120):
+            try:
+                drv.read_encoders(q)
+            except HALTimeout:
+                tripped_at = i
+                break
+            drv.write_torques(robot.gravity(q))
+        drv.close()
+        assert drv.counters[counter] >= 1
+        if trips:
+            assert tripped_at is not None and tripped_at <= 40 + 3  # within K cycles
+        else:
+            assert tripped_at is None
+        assert np.all(emu.applied == 0) and emu.state == p.DISABLED
+    finally:
+        drv.release()
+        sniff.close()
+
+
+@pytest.mark.parametrize("kind, value, match", [
+    ("fault", 3, "EMCY 0x1003: amplifier over-current"),
+    ("error_frame", 0x40, "bus-off"),
+])
+def test_bridge_fault_and_bus_off_trip_in_the_same_cycle(tmp_path, kind, value, match):
+    exp, robot, drv, emu, sniff = rig(tmp_path, kind, faults=[{"kind": kind, "at": 30,
+                                                               "value": value}])
+    try:
+        drv.open()
+        drv.set_state(np.radians(exp.reference.ik_seed_deg), np.zeros(6))
+        drv.enable()
+        with pytest.raises(BridgeFault, match=match):
+            run_cycles_until_trip(drv, robot)
+        assert drv.counters["cycles"] <= 30 + 1 + 10  # the handshake's exchanges included
+        drv.close()
+        assert np.all(emu.applied == 0)
+    finally:
+        drv.release()
+        sniff.close()
+
+
+def test_error_passive_frame_trips(tmp_path):
+    exp, robot, drv, emu, sniff = rig(tmp_path, "passive")
+    try:
+        drv.open()
+        drv.enable()
+        import can
+
+        emu.bus.send(can.Message(arbitration_id=0x04, is_error_frame=True,
+                                 data=bytes([0, 0x20, 0, 0, 0, 0, 0, 0])))
+        with pytest.raises(BridgeFault, match="error-passive"):
+            run_cycles_until_trip(drv, robot, 5)
+        drv.close()
+    finally:
+        drv.release()
+        sniff.close()
+
+
+def test_malformed_and_unexpected_frames_never_crash(tmp_path):
+    import can
+
+    exp, robot, drv, emu, sniff = rig(tmp_path, "garbage")
+    try:
+        drv.open()
+        drv.enable()
+        for m in (can.Message(arbitration_id=0x110, data=b"\x01\x02"),  # short FB
+                  can.Message(arbitration_id=0x555, data=b"hello"),  # unexpected id
+                  can.Message(arbitration_id=0x701, data=b""),  # empty heartbeat
+                  can.Message(arbitration_id=0x081, data=b"\x00")):  # short EMCY
+            emu.bus.send(m)
+        run_cycles_until_trip(drv, robot, 20)
+        assert drv.counters["malformed_frames"] == 3 and drv.counters["unexpected_ids"] == 1
+        drv.close()
+    finally:
+        drv.release()
+        sniff.close()
+
+
+def test_enable_refused_without_calibration(tmp_path):
+    exp, robot, drv, emu, sniff = rig(tmp_path, "nocal", calibrate=False)
+    try:
+        drv.open()
+        with pytest.raises(HALError, match="no calibration .* run `ailc-hw calibrate --backend can`"):
+            drv.enable()
+        assert emu.state == p.DISABLED
+        drv.close()
+    finally:
+        drv.release()
+        sniff.close()
+
+
+def test_enable_refused_after_a_bridge_reboot(tmp_path):
+    exp, robot, drv, emu, sniff = rig(tmp_path, "reboot")
+    try:
+        drv.open()  # a session moves the arm away from the calibration pose and closes cleanly
+        drv.set_state(np.radians(exp.reference.ik_seed_deg), np.zeros(6))
+        drv.enable()
+        run_cycles_until_trip(drv, robot, 10)
+        drv.close()
+        emu.power_up()  # the bridge reboots: its counters restart at zero where the arm now is
+        drv.open()
+        with pytest.raises(HALError, match="counter discontinuity on joint 3"):
+            drv.enable()
+        drv.close()
+        emu.sim.set_state(np.zeros(6), np.zeros(6))
+        drv.open()  # a BOOT heartbeat also proves a reboot
+        emu._send(emu.ids.heartbeat, p.HEARTBEAT.pack(p.BOOT))
+        drv.read_encoders(np.zeros(6))
+        with pytest.raises(HALError, match="BOOT heartbeat"):
+            drv.enable()
+        drv.close()
+    finally:
+        drv.release()
+        sniff.close()
+
+
+def test_watchdog_of_the_real_time_bridge(tmp_path):
+    import time
+
+    exp, robot, drv, emu, sniff = rig(tmp_path, "watchdog", drive="thread")
+    try:
+        drv.open()
+        drv.enable()
+        q = np.zeros(6)
+        for _ in range(20):
+            drv.read_encoders(q)
+            drv.write_torques(np.zeros(6))
+        time.sleep(0.05)  # the host goes silent for 50 ms > the 5 ms watchdog
+        assert emu.state == p.FAULT and emu.fault == 1
+        with pytest.raises(BridgeFault, match="watchdog|FAULT"):
+            drv.read_encoders(q)
+        drv.close()
+        assert np.all(emu.applied == 0)
+    finally:
+        drv.release()
+        sniff.close()
+
+
+def test_short_experiment_through_can_matches_the_sim_backend(tmp_path):
+    from ailc_hw.cli import main
+
+    common = ["run", "--iterations", "4", "--duration", "4", "--tau-f", "0", "--quiet"]
+    assert main(common + ["--backend", "sim", "--out", str(tmp_path / "sim")]) == 0
+    assert main(common + ["--backend", "can", "--can-interface", "virtual", "--bridge", "sim",
+                          "--out", str(tmp_path / "can")]) == 0
+    sim = json.loads((tmp_path / "sim" / "summary.json").read_text())["sets"][0]["iterations"]
+    can_ = json.loads((tmp_path / "can" / "summary.json").read_text())["sets"][0]["iterations"]
+    for a, b in zip(sim, can_):
+        # int16 torque (0.01 N m), int24 counts, and one period of transport delay
+        assert b["e_sum"] == pytest.approx(a["e_sum"], rel=0.03)
+    assert can_[-1]["e_sum"] < 0.3 * can_[0]["e_sum"]
+    summary = json.loads((tmp_path / "can" / "summary.json").read_text())
+    assert summary["backend_final"] == {"state": "closed", "last_command": [0.0] * 6}
+    counters = can_[0]["backend_counters"]
+    assert counters["cycles"] == can_[0]["cycles"] and counters["missed_cycles"] == 0
+
+
+def test_session_through_can_trips_on_a_bridge_fault_and_ends_with_zero_on_the_bus(tmp_path):
+    from ailc_hw.cli import main
+
+    from can_helpers import Sniffer, channel
+
+    ch = channel("session")
+    sniff = Sniffer(ch)
+    try:
+        code = main(["run", "--backend", "can", "--can-interface", "virtual", "--bridge", "sim",
+                     "--can-channel", ch, "--iterations", "3", "--duration", "2", "--tau-f", "0",
+                     "--quiet", "--bridge-fault", "fault:3000:1:4", "--out", str(tmp_path / "r")])
+        frames = sniff.drain()
+    finally:
+        sniff.close()
+    assert code == 4
+    s = json.loads((tmp_path / "r" / "summary.json").read_text())
+    assert s["end_cause"]["reason"] == "backend fault"
+    assert "over-temperature" in s["end_cause"]["detail"]
+    assert s["backend_final"] == {"state": "closed", "last_command": [0.0] * 6}
+    last_cmds = [m for m in frames if m.arbitration_id in (0x100, 0x101)][-2:]
+    for m in last_cmds:
+        t1, t2, t3, seq, ctrl = p.CMD.unpack_from(m.data, 0)
+        assert (t1, t2, t3) == (0, 0, 0) and not ctrl & p.CTRL_ENABLE
+    k_next = json.loads((tmp_path / "r" / "tau_f_0" / "learned.json").read_text())["k_next"]
+    assert k_next == 1  # trial 0 (about 2100 CMD_B frames) finished and was learned from
