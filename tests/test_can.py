@@ -272,7 +272,8 @@ def test_short_experiment_through_can_matches_the_sim_backend(tmp_path):
     summary = json.loads((tmp_path / "can" / "summary.json").read_text())
     assert summary["backend_final"] == {"state": "closed", "last_command": [0.0] * 6}
     counters = can_[0]["backend_counters"]
-    assert counters["cycles"] == can_[0]["cycles"] and counters["missed_cycles"] == 0
+    # the trial's cycles, plus the disable pair(s) at its end
+    assert 0 < counters["cycles"] - can_[0]["cycles"] <= 3 and counters["missed_cycles"] == 0
 
 
 def test_session_through_can_trips_on_a_bridge_fault_and_ends_with_zero_on_the_bus(tmp_path):
