@@ -157,7 +157,7 @@ def run_cycles(backend, cycle, slots: int, period_s: float, pacing: str, timing:
         if paced:
             overrun = d - (t0 + i * period)
             if overrun > 0:  # the next deadline has passed: skip the slots it took, keep the phase
-                skipped = int(overrun // period + 1)
+                skipped = min(int(overrun // period + 1), slots - i)  # none past the trial's end
                 misses += skipped
                 consecutive += skipped
                 i += skipped
