@@ -70,6 +70,13 @@ def build_parser() -> argparse.ArgumentParser:
                      "(sleep, then spin); hardware: the backend's read paces the loop (the sim "
                      "then emulates a board clock)")
     run.add_argument("--quiet", action="store_true", help="print only the final tables")
+    run.add_argument("--no-log", action="store_true", dest="no_log",
+                     help="do not write the per-trial MCAP logs (telemetry off)")
+    run.add_argument("--dashboard", action="store_true",
+                     help="stream to Rerun through a gRPC server on 127.0.0.1 (attach a viewer with "
+                     "`rerun rerun+http://127.0.0.1:PORT/proxy`)")
+    run.add_argument("--dashboard-port", type=int, default=9876, help="port of that server")
+    run.add_argument("--rrd", type=Path, default=None, help="also record the dashboard to this .rrd")
     run.add_argument("--dry-run", action="store_true", dest="dry_run",
                      help="read-only: read encoders, compute, supervise; never enable or write torque")
     run.add_argument("--yes", action="store_true",
@@ -196,8 +203,21 @@ def cmd_run(args, out) -> int:
         out.print("not confirmed: nothing was enabled")
         return 5
     live = LiveReport(out, quiet=args.quiet)
+    telemetry = None
+    if not args.no_log or args.dashboard or args.rrd:
+        from .telemetry.process import Telemetry
+
+        dash = None
+        if args.dashboard or args.rrd:
+            dash = {"robot_path": str(robot.source), "dt": 1.0 / exp.rate_hz,
+                    "trial_duration": exp.trial_duration_s,
+                    "rrd": str(args.rrd) if args.rrd else None, "serve": bool(args.dashboard),
+                    "port": args.dashboard_port, "reference_xyz": ref.x[::20].tolist()}
+        telemetry = Telemetry(out_dir, ref.q.shape[0], dash)
+        if telemetry.dashboard_uri:
+            out.print(f"dashboard: rerun {telemetry.dashboard_uri}")
     session = Session(exp, robot, backend, ref, units, theta_star, out_dir, pacing=pacing,
-                      report=live, harden_realtime=pacing != "none",
+                      report=live, harden_realtime=pacing != "none", telemetry=telemetry,
                       extra_summary={"backend": args.backend, "config_file": str(args.config),
                                      "dry_run": bool(args.dry_run), "bounds": bounds.as_dict()})
     out.print(f"ailc-hw: {args.config.name}, {len(sets)} set(s) x {exp.iterations} trials x "

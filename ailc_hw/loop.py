@@ -88,12 +88,13 @@ class DeadlinePolicy:
 
 def run_cycles(backend, cycle, slots: int, period_s: float, pacing: str, timing: TrialTiming,
                q: np.ndarray, tau: np.ndarray, spin_us: float = 200.0, stop=None,
-               policy: DeadlinePolicy = DeadlinePolicy()) -> int:
+               policy: DeadlinePolicy = DeadlinePolicy(), stamp=None) -> int:
     """Run slots 0..slots-1: t = read_encoders(q) -> cycle(i, t, q, tau) -> write_torques(tau).
 
     cycle fills tau and returns 0 to go on, or a trip code: the supervisor has zeroed tau, the loop
     writes that zero and ends. A read timeout and the deadline policy end the trial the same way
-    (zero written, code returned). ``stop`` is a one-element array a signal handler sets non-zero.
+    (zero written, code returned). ``stop`` is a one-element array a signal handler sets non-zero;
+    ``stamp`` (2 floats) receives each cycle's start and lateness [ns] before the cycle runs.
     Returns the code; timing.last_slot is the slot of the last cycle run."""
     from .hal import HALError, HALTimeout
     from .safety import TRIP_BACKEND, TRIP_READ_TIMEOUT, TRIP_TIMING
@@ -139,6 +140,9 @@ def run_cycles(backend, cycle, slots: int, period_s: float, pacing: str, timing:
                 pass  # the backend is faulted; the session's disable sends zero again
             break
         b = clock()
+        if stamp is not None:
+            stamp[0] = a
+            stamp[1] = a - deadline if pacing != "none" else 0
         code = cycle(i, t, q, tau)
         c = clock()
         write(tau)

@@ -12,6 +12,7 @@ disk as soon as trial k is learned from.
 
 from __future__ import annotations
 
+import json
 import logging
 import signal
 import threading
@@ -54,6 +55,23 @@ class Interrupted(Exception):
         super().__init__(f"interrupted by {signal.Signals(signum).name}")
 
 
+def _version() -> str:
+    from . import __version__
+
+    return __version__
+
+
+def _git_revision() -> str:
+    import subprocess
+
+    try:
+        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).resolve().parents[1],
+                             capture_output=True, text=True, timeout=5)
+        return out.stdout.strip() or "unknown"
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
 def e_sum(q_tilde: np.ndarray) -> float:
     """The paper's convergence measure: e_sum_k = sup_t sum_i |qtilde_k^i(t)| (Section 4)."""
     return float(np.max(np.sum(np.abs(q_tilde), axis=1)))
@@ -85,7 +103,8 @@ class Session:
 
     def __init__(self, exp: ExperimentConfig, robot: Robot, backend, ref: JointReference,
                  units: ControllerUnits, theta_star: float, out_dir: Path, pacing: str = "none",
-                 report=None, extra_summary: dict | None = None, harden_realtime: bool = False):
+                 report=None, extra_summary: dict | None = None, harden_realtime: bool = False,
+                 telemetry=None):
         self.exp, self.robot, self.backend, self.ref, self.units = exp, robot, backend, ref, units
         self.theta_star = float(theta_star)
         self.out_dir = Path(out_dir)
@@ -97,6 +116,7 @@ class Session:
         self.end_cause: dict | None = None
         self.realtime_messages: list[str] = []
         self.backend_final: dict | None = None
+        self.telemetry_report: dict | None = None
         self.harden_realtime = harden_realtime
         self.summary_extra = extra_summary or {}
         self.stop = np.zeros(1, np.int64)  # set by the signal handlers, read by the loop
@@ -106,6 +126,11 @@ class Session:
         self._rng = np.random.default_rng(exp.reset.seed)
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self._check_reset_feasible()
+        self.telemetry = telemetry
+        self.index: list[dict] = []
+        self._robot_yaml = Path(robot.source).read_text() if Path(robot.source).exists() else ""
+        self._run_meta = {"package_version": _version(), "git_revision": _git_revision(),
+                          "seed_reset": str(exp.reset.seed), "seed_plant": str(exp.plant.seed)}
 
     def _check_reset_feasible(self) -> None:
         r = self.exp.reset
@@ -121,6 +146,7 @@ class Session:
         return {"ended": self.ended, "end_cause": self.end_cause, "theta_star": self.theta_star,
                 "units": self.exp.units, "dt": self.dt, "pacing": self.pacing,
                 "realtime": self.realtime_messages, "backend_final": self.backend_final,
+                "telemetry": self.telemetry_report,
                 "sets": [s.as_dict() for s in self.sets],
                 **self.summary_extra, "config": self.exp.model_dump()}
 
@@ -172,6 +198,42 @@ class Session:
             self.supervisor.info[:2] = (0, 0.0)
         return self.supervisor.trip(code, timing.last_slot, phase, timing.backend_error)
 
+    def _trial_metadata(self, tset: TrialSet, k: int) -> dict:
+        return {"config": {"json": json.dumps(self.exp.model_dump())},
+                "trial": {"set": tset.name, "k": str(k), "tau_b": repr(tset.tau_b_s),
+                          "tau_f": repr(tset.tau_f_s), "dt": repr(self.dt),
+                          "backend": self.backend.name, "units": self.exp.units,
+                          "theta_star": repr(self.theta_star), **self._run_meta}}
+
+    def _end_trial_log(self, tset, k, law, theta, w_prev, timing, code, trial_file) -> None:
+        if self.telemetry is None:
+            return
+        ran = timing.ran
+        events = []
+        if k > 0 and law != (self.sets[-1].iterations[-1].get("law") if self.sets[-1].iterations
+                             else law):
+            events.append({"kind": "law_switch", "slot": 0, "detail": {"law": law}})
+        missed = np.flatnonzero(~ran[: timing.last_slot + 1])
+        if missed.size:
+            events.append({"kind": "deadline_miss", "slot": int(missed[0]),
+                           "detail": {"slots": missed.tolist()}})
+        if code:
+            trip = self.supervisor.trip(code, timing.last_slot, "trial", timing.backend_error)
+            events.append({"kind": "trip", "slot": int(timing.last_slot), "detail": trip.as_dict()})
+        self.telemetry.end_trial({
+            "learning": {"k": k, "law": law, "dt": self.dt, "theta": np.round(theta, 5).tolist(),
+                         "w": None if w_prev is None else np.round(w_prev, 5).tolist()},
+            "events": events,
+            "timing": {"slots": np.flatnonzero(ran).tolist(),
+                       "lateness_ns": timing.lateness_ns[ran].tolist(),
+                       "read_ns": timing.read_ns[ran].tolist(),
+                       "compute_ns": timing.compute_ns[ran].tolist(),
+                       "write_ns": timing.write_ns[ran].tolist(), "misses": timing.misses},
+            "set": tset.name, "k": k})
+        self.index.append({"set": tset.name, "k": k, "tau_b": tset.tau_b_s, "tau_f": tset.tau_f_s,
+                           "file": str(trial_file.relative_to(self.out_dir))})
+        atomic_write_json(self.out_dir / "index.json", {"trials": self.index})
+
     def _backend_counters(self) -> dict:
         snap = getattr(self.backend, "counter_snapshot", None)
         return snap() if snap else {}
@@ -199,11 +261,18 @@ class Session:
         ctl.warm_up()
         if exp.reset.mode == "move":
             self.move.warm_up(self.ref.q[0])
+        if self.telemetry is not None:
+            ctl.attach_ring(self.telemetry.ring)
+        w_prev = None
         save_theta(set_dir / "theta_00.npy", theta)
         sup_w_history: list[float] = []
         law = "-"
         for k in range(exp.iterations):
             self._check_stop()
+            trial_file = set_dir / f"trial_{k:02d}.mcap"
+            if self.telemetry is not None:
+                self.telemetry.begin_trial(trial_file, self._trial_metadata(tset, k), self._robot_yaml,
+                                           ctl.slots)
             # from enable to the first cycle nothing may pause (a bridge's watchdog is ~5 ms):
             # the collector is frozen first, and only the trial's own arming happens in between
             with gc_frozen(exp.realtime.freeze_gc):
@@ -229,7 +298,8 @@ class Session:
                     counters_before = self._backend_counters()
                     wall = time.perf_counter()
                     code = run_cycles(self.backend, ctl.cycle, ctl.slots, self.dt, self.pacing,
-                                      timing, q, tau, exp.realtime.spin_us, self.stop, self.policy)
+                                      timing, q, tau, exp.realtime.spin_us, self.stop, self.policy,
+                                      ctl.stamp)
                 finally:
                     self.backend.disable()
             log.info("set %s trial k=%d: started with condition (10) %.3g <= %.3g", tset.name,
@@ -244,6 +314,7 @@ class Session:
             if counters:
                 stats["backend_counters"] = {key: counters[key] - counters_before.get(key, 0)
                                              for key in counters}
+            self._end_trial_log(tset, k, law, theta, w_prev, timing, code, trial_file)
             if code:
                 trip = self._trip(code, timing, "trial")
                 log.error("set %s trial k=%d: %s", tset.name, k, trip)
@@ -261,6 +332,7 @@ class Session:
             q_tilde = self.ref.q - q_log
             q_tilde_dot = smoother_derivative(q_tilde, self.dt, lcfg.smoother_window_s)
             w = self._estimate_w(qbar)
+            w_prev = w
             sup_w = learning.sup_norm(w)
             sup_w_history.append(sup_w)
             record = {"k": k, "e_sum": e_sum(q_tilde),
@@ -332,6 +404,11 @@ class Session:
             self.backend.close()
             self.backend_final = {"state": self.backend.state.value,
                                   "last_command": self.backend.last_command.tolist()}
+            if self.telemetry is not None:
+                files = self.telemetry.stop()
+                self.telemetry_report = {"files": len(files), "overflow": self.telemetry.overflow,
+                                         "bytes": [f[3] for f in files],
+                                         "messages": [f[2] for f in files]}
             self._restore_signal_handlers(old_handlers)
             log.info("session end: %s; backend closed with zero torque", self.ended)
             self.write_summary()

@@ -9,13 +9,14 @@ from numba import njit
 from .control import torque_into
 from .estimators import dirty_derivative_step, filter_coefficients
 from .safety import Supervisor, supervise
+from .telemetry.ring import N_COLS, push_row
 from .units import ControllerUnits
 
 
 @njit(cache=True)
 def control_cycle(i, t, q, q_d, qd_d, pos_scale, torque_scale, filt, fa, fc, rho, kp, kd, sigma,
                   theta, q_log, qbar_log, nu_log, tau_log, tau_out, limits, sstate, sparams, sinfo,
-                  slast):
+                  slast, ring, ring_header, stamp):
     """Cycle i: measured error (2) in controller units, nu by (13)-(14), tau by (3) -> joint N m,
     then the supervisor. Returns 0 or a trip code (tau_out then zero)."""
     n = q.shape[0]
@@ -36,6 +37,7 @@ def control_cycle(i, t, q, q_d, qd_d, pos_scale, torque_scale, filt, fa, fc, rho
     code = supervise(q, t, q_d[i], qd_d[i], tau_out, limits, sstate, sparams, sinfo, slast)
     for j in range(n):
         u[j] = tau_out[j]  # log what is written (clamped, or zero after a trip)
+    push_row(ring, ring_header, i, t, stamp, theta[i], q, q_d[i], qbar, nu, u)
     return code
 
 
@@ -63,6 +65,15 @@ class TrialController:
         self._ps = np.ascontiguousarray(units.position_scale, float)
         self._ts = np.ascontiguousarray(units.torque_scale, float)
         self.sup = supervisor
+        self.stamp = np.zeros(2)  # cycle start and lateness [ns], written by the loop
+        self.attach_ring(None)
+
+    def attach_ring(self, ring) -> None:
+        """Stream one row per cycle into a telemetry ring (None: telemetry off)."""
+        if ring is None:
+            self._rows, self._header = np.zeros((0, N_COLS)), np.zeros(4, np.int64)
+        else:
+            self._rows, self._header = ring.rows, ring.header
 
     def begin(self, theta: np.ndarray, last_command: np.ndarray) -> None:
         """Arm a trial: theta_k on the grid, records cleared; the filter and the supervisor
@@ -84,7 +95,8 @@ class TrialController:
         return control_cycle(i, t, q, self.q_d, self.qd_d, self._ps, self._ts, self.filt, self.fa,
                              self.fc, self.rho, self.kp, self.kd, self.sigma, self.theta,
                              self.q_log, self.qbar_log, self.nu_log, self.tau_log, tau, s.limits,
-                             s.state, s.params, s.info, s.last_time)
+                             s.state, s.params, s.info, s.last_time, self._rows, self._header,
+                             self.stamp)
 
 
 def fill_skipped(record: np.ndarray, ran: np.ndarray) -> np.ndarray:

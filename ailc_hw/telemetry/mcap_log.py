@@ -1,0 +1,210 @@
+"""One MCAP file per trial: JSON-schema messages on ROS-style topics, metadata, the robot file as
+an attachment. Crash-safe: written as NAME.mcap.part, flushed at least every second, renamed to
+NAME.mcap when finished; a truncated file is read back message by message (recover)."""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+from mcap.exceptions import McapError
+from mcap.reader import NonSeekingReader, make_reader
+from mcap.writer import CompressionType, Writer
+
+from . import ring as R
+
+TOPIC_JOINTS, TOPIC_LEARNING, TOPIC_EVENTS, TOPIC_TIMING = (
+    "/joint_states", "/learning", "/events", "/loop/timing")
+_VEC = {"type": "array", "items": {"type": "number"}}
+SCHEMAS = {
+    TOPIC_JOINTS: ("ailc_hw.JointState", {
+        "type": "object", "title": "ailc_hw.JointState",
+        "description": "one control cycle (log time = the cycle's start, monotonic ns): measured "
+                       "q, desired q_d [rad]; qbar, nu in controller units; tau written [N m]; "
+                       "t = the backend's sample time [s]; lateness of the cycle [ns]",
+        "properties": {"slot": {"type": "integer"}, "t": {"type": "number"},
+                       "lateness_ns": {"type": "integer"},
+                       "theta": {"type": "number"}, "q": _VEC, "q_d": _VEC, "qbar": _VEC,
+                       "nu": _VEC, "tau": _VEC}}),
+    TOPIC_LEARNING: ("ailc_hw.Learning", {
+        "type": "object", "title": "ailc_hw.Learning",
+        "description": "theta_k(t) used in this trial and w_{k-1}(t) that produced it (null at k=0)",
+        "properties": {"k": {"type": "integer"}, "law": {"type": "string"}, "dt": {"type": "number"},
+                       "theta": _VEC, "w": {"type": ["array", "null"]}}}),
+    TOPIC_EVENTS: ("ailc_hw.Event", {
+        "type": "object", "title": "ailc_hw.Event",
+        "properties": {"kind": {"type": "string"}, "slot": {"type": "integer"},
+                       "detail": {"type": "object"}}}),
+    TOPIC_TIMING: ("ailc_hw.LoopTiming", {
+        "type": "object", "title": "ailc_hw.LoopTiming",
+        "description": "per-cycle phase times of the slots that ran [ns]",
+        "properties": {"slots": _VEC, "lateness_ns": _VEC, "read_ns": _VEC, "compute_ns": _VEC,
+                       "write_ns": _VEC, "misses": {"type": "integer"}}}),
+}
+
+
+def _exact(values) -> str:
+    return ",".join(map(repr, values.tolist()))
+
+
+def _short(values) -> str:
+    return ",".join(f"{v:.7g}" for v in values.tolist())
+
+
+def joint_state_json(r: np.ndarray) -> bytes:
+    """One /joint_states message. q and q_d keep every bit (the report recomputes e_sum from them
+    to the last digit); qbar, nu, tau and theta keep 7 significant digits (float32 precision),
+    which keeps a 20 s trial under 5 MB."""
+    return (f'{{"slot":{int(r[R.COL_SLOT])},"t":{r[R.COL_T]!r},'
+            f'"lateness_ns":{int(r[R.COL_LATENESS_NS])},"theta":{r[R.COL_THETA]:.7g},'
+            f'"q":[{_exact(r[R.COL_Q:R.COL_QD])}],"q_d":[{_exact(r[R.COL_QD:R.COL_QBAR])}],'
+            f'"qbar":[{_short(r[R.COL_QBAR:R.COL_NU])}],"nu":[{_short(r[R.COL_NU:R.COL_TAU])}],'
+            f'"tau":[{_short(r[R.COL_TAU:R.N_COLS])}]}}').encode()
+
+
+class TrialLogWriter:
+    def __init__(self, path: Path, metadata: dict, robot_yaml: str, flush_period_s: float = 1.0,
+                 chunk_size: int = 1 << 20):
+        self.path = Path(path)
+        self.part = self.path.with_name(self.path.name + ".part")
+        self.file = open(self.part, "wb")
+        self.writer = Writer(self.file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self.writer.start(profile="", library="ailc-hw")
+        self.channels = {}
+        for topic, (name, schema) in SCHEMAS.items():
+            sid = self.writer.register_schema(name, "jsonschema", json.dumps(schema).encode())
+            self.channels[topic] = self.writer.register_channel(topic, "json", sid)
+        for name, record in metadata.items():
+            self.writer.add_metadata(name, {k: (v if isinstance(v, str) else json.dumps(v))
+                                            for k, v in record.items()})
+        now = time.time_ns()
+        self.writer.add_attachment(now, now, "robot.yaml", "application/yaml", robot_yaml.encode())
+        self.flush_period = flush_period_s
+        self._last_flush = time.monotonic()
+        self.messages = 0
+        self._seq = 0
+        self._last_time = 0
+
+    def _add(self, topic: str, log_time: int, obj: dict) -> None:
+        log_time = max(int(log_time), self._last_time)
+        self._last_time = log_time
+        self.writer.add_message(self.channels[topic], log_time, json.dumps(obj).encode(), log_time,
+                                self._seq)
+        self._seq += 1
+        self.messages += 1
+
+    def add_rows(self, rows: np.ndarray) -> None:
+        channel = self.channels[TOPIC_JOINTS]
+        for r in rows:
+            log_time = max(int(r[R.COL_START_NS]), self._last_time)
+            self._last_time = log_time
+            self.writer.add_message(channel, log_time, joint_state_json(r), log_time, self._seq)
+            self._seq += 1
+            self.messages += 1
+        self.flush_if_due()
+
+    def add(self, topic: str, obj: dict) -> None:
+        self._add(topic, self._last_time, obj)
+
+    def flush_if_due(self) -> None:
+        if time.monotonic() - self._last_flush >= self.flush_period:
+            self.flush()
+
+    def flush(self) -> None:
+        self.writer.flush()  # closes the open chunk: every message so far is on disk
+        os.fsync(self.file.fileno())
+        self._last_flush = time.monotonic()
+
+    def finish(self) -> Path:
+        self.writer.finish()
+        self.file.flush()
+        os.fsync(self.file.fileno())
+        self.file.close()
+        os.replace(self.part, self.path)
+        return self.path
+
+
+def read_trial(path: Path) -> dict:
+    """Everything in one trial file; a truncated (or .part) file is recovered message by message.
+    Returns arrays of the joint states, the learning/event/timing messages, metadata, attachments,
+    and how it was read."""
+    path = Path(path)
+    out = {"path": str(path), "recovered": False, "messages": 0, "metadata": {},
+           "attachments": {}, "learning": [], "events": [], "timing": [], "rows": []}
+    complete = path.suffix == ".mcap"
+    if complete:
+        try:
+            with open(path, "rb") as f:
+                reader = make_reader(f)
+                for m in reader.iter_metadata():
+                    out["metadata"][m.name] = dict(m.metadata)
+                for a in reader.iter_attachments():
+                    out["attachments"][a.name] = bytes(a.data)
+                for _, ch, msg in reader.iter_messages(log_time_order=False):
+                    _collect(out, ch.topic, msg.data, msg.log_time)
+        except (McapError, ValueError, EOFError, OSError):
+            complete = False
+            out.update(messages=0, learning=[], events=[], timing=[], rows=[])
+    if not complete:
+        out["recovered"] = True
+        with open(path, "rb") as f:
+            reader = NonSeekingReader(f)
+            try:
+                for m in reader.iter_metadata():
+                    out["metadata"][m.name] = dict(m.metadata)
+            except (McapError, ValueError, EOFError, Exception):  # noqa: BLE001 - truncated tail
+                pass
+        with open(path, "rb") as f:
+            try:
+                for _, ch, msg in NonSeekingReader(f).iter_messages(log_time_order=False):
+                    _collect(out, ch.topic, msg.data, msg.log_time)
+            except Exception:  # noqa: BLE001 - the truncated tail ends the intact messages
+                pass
+    rows = out.pop("rows")
+    out["joint_states"] = _stack(rows)
+    return out
+
+
+def _collect(out: dict, topic: str, data: bytes, log_time: int = 0) -> None:
+    obj = json.loads(data)
+    out["messages"] += 1
+    if topic == TOPIC_JOINTS:
+        obj["start_ns"] = log_time
+        out["rows"].append(obj)
+    elif topic == TOPIC_LEARNING:
+        out["learning"].append(obj)
+    elif topic == TOPIC_EVENTS:
+        out["events"].append(obj)
+    elif topic == TOPIC_TIMING:
+        out["timing"].append(obj)
+
+
+def _stack(rows: list) -> dict:
+    if not rows:
+        return {"slot": np.zeros(0, int), "count": 0}
+    rows.sort(key=lambda r: r["slot"])
+    js = {"count": len(rows), "slot": np.array([r["slot"] for r in rows]),
+          "t": np.array([r["t"] for r in rows]),
+          "start_ns": np.array([r["start_ns"] for r in rows], np.int64),
+          "lateness_ns": np.array([r["lateness_ns"] for r in rows], np.int64),
+          "theta": np.array([r["theta"] for r in rows])}
+    for key in ("q", "q_d", "qbar", "nu", "tau"):
+        js[key] = np.array([r[key] for r in rows])
+    return js
+
+
+def trial_files(run_dir: Path) -> list[Path]:
+    """The trial files of a run, finished or not, in set and trial order."""
+    run_dir = Path(run_dir)
+    index = run_dir / "index.json"
+    if index.exists():
+        files = []
+        for entry in json.loads(index.read_text())["trials"]:
+            p = run_dir / entry["file"]
+            files.append(p if p.exists() else p.with_name(p.name + ".part"))
+        extra = sorted(set(run_dir.glob("*/*.mcap.part")) - set(files))
+        return [f for f in files if f.exists()] + extra
+    return sorted(run_dir.glob("*/trial_*.mcap")) + sorted(run_dir.glob("*/trial_*.mcap.part"))

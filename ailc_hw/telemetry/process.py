@@ -1,0 +1,169 @@
+"""The telemetry process: drains the shared ring into the trial's MCAP file (and the dashboard),
+so that no encoding, compression or I/O happens in the control process (an MCAP writer thread in
+the control process multiplied overruns: the GIL, see shared/reference/realtime-and-telemetry.md).
+
+The control process only sends small commands between trials (begin, end, stop) on a queue; rows
+flow through shared memory. If the control process dies, the writer finishes what it holds."""
+
+from __future__ import annotations
+
+import multiprocessing as mp
+import os
+import queue
+import time
+from pathlib import Path
+
+from .ring import HEAD, OVERFLOW, TAIL, SharedRing
+
+
+def _writer_main(ring_name: str, capacity: int, commands, results, dashboard_opts) -> None:
+    from .mcap_log import TOPIC_EVENTS, TOPIC_LEARNING, TOPIC_TIMING, TrialLogWriter
+
+    ring = SharedRing(capacity, ring_name)
+    try:  # the control process owns the segment: this process must not unlink it at exit
+        from multiprocessing import resource_tracker
+
+        resource_tracker.unregister(ring.shm._name, "shared_memory")
+    except Exception:  # noqa: BLE001 - only a warning at exit is at stake
+        pass
+    parent = os.getppid()
+    dash = None
+    if dashboard_opts:
+        from .dashboard import Dashboard
+
+        dash = Dashboard(**dashboard_opts)
+        results.put(("dashboard", dash.uri))
+    writer = None
+    end_head = None
+    pending_end = None
+    try:
+        while True:
+            cmd = None
+            if pending_end is None:  # one trial at a time: the next begin waits for this end
+                try:
+                    cmd = commands.get(timeout=0.02)
+                except queue.Empty:
+                    cmd = None
+            else:
+                time.sleep(0.001) if int(ring.header[TAIL]) >= int(ring.header[HEAD]) else None
+            if cmd is not None:
+                kind, payload = cmd
+                if kind == "begin":
+                    writer = TrialLogWriter(Path(payload["path"]), payload["metadata"],
+                                            payload["robot_yaml"])
+                    if dash:
+                        dash.begin_trial(payload["metadata"]["trial"])
+                elif kind == "end":
+                    pending_end, end_head = payload, payload["head"]
+                elif kind == "stop":
+                    break
+            if writer is not None:
+                head = int(ring.header[HEAD]) if end_head is None else end_head
+                tail = int(ring.header[TAIL])
+                while tail < head:  # at most a chunk at a time, in ring order
+                    n = min(head - tail, capacity - tail % capacity, 2000)
+                    start = tail % capacity
+                    rows = ring.rows[start:start + n].copy()
+                    tail += n
+                    ring.header[TAIL] = tail
+                    writer.add_rows(rows)
+                    if dash:
+                        dash.add_rows(rows)
+                writer.flush_if_due()
+                if pending_end is not None and tail >= end_head:
+                    p = pending_end
+                    if p.get("learning"):
+                        writer.add(TOPIC_LEARNING, p["learning"])
+                    for ev in p.get("events", []):
+                        writer.add(TOPIC_EVENTS, ev)
+                    if p.get("timing"):
+                        writer.add(TOPIC_TIMING, p["timing"])
+                    path = writer.finish()
+                    results.put(("finished", str(path), writer.messages, path.stat().st_size,
+                                 int(ring.header[OVERFLOW])))
+                    if dash:
+                        dash.end_trial(p)
+                    writer, pending_end, end_head = None, None, None
+            if os.getppid() != parent:  # the control process died: keep what is on disk
+                if writer is not None:
+                    writer.flush()
+                break
+    finally:
+        if dash:
+            dash.close()
+        ring.close()
+
+
+class Telemetry:
+    """The control process's side: the ring, the writer process, and the between-trial commands."""
+
+    def __init__(self, run_dir: Path, slots: int, dashboard_opts: dict | None = None):
+        self.run_dir = Path(run_dir)
+        self.capacity = 2 * slots + 1024  # a whole trial of lag never overflows
+        self.ring = SharedRing(self.capacity)
+        ctx = mp.get_context("spawn")  # a clean interpreter: no numba, no threads of ours
+        self.commands = ctx.Queue()
+        self.results = ctx.Queue()
+        self.proc = ctx.Process(target=_writer_main, name="ailc-hw-telemetry",
+                                args=(self.ring.name, self.capacity, self.commands, self.results,
+                                      dashboard_opts), daemon=True)
+        self.proc.start()
+        self.finished: list[tuple] = []
+        self.dashboard_uri = None
+        self.trials = []
+        if dashboard_opts:
+            self._wait_result("dashboard", timeout=60.0)
+
+    def _wait_result(self, kind: str, timeout: float):
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            try:
+                r = self.results.get(timeout=0.1)
+            except queue.Empty:
+                if not self.proc.is_alive():
+                    raise RuntimeError("the telemetry process died") from None
+                continue
+            if r[0] == "dashboard":
+                self.dashboard_uri = r[1]
+            else:
+                self.finished.append(r)
+            if r[0] == kind:
+                return r
+        raise TimeoutError(f"telemetry: no {kind} within {timeout} s")
+
+    def begin_trial(self, path: Path, metadata: dict, robot_yaml: str, slots: int) -> None:
+        # back-pressure between trials only: wait until the ring has room for a whole trial
+        end = time.monotonic() + 120.0
+        while (self.ring.header[HEAD] - self.ring.header[TAIL] > self.capacity - slots
+               and time.monotonic() < end and self.proc.is_alive()):
+            time.sleep(0.005)
+        self.trials.append(str(Path(path).relative_to(self.run_dir)))
+        self.commands.put(("begin", {"path": str(path), "metadata": metadata,
+                                     "robot_yaml": robot_yaml}))
+
+    def end_trial(self, payload: dict) -> None:
+        payload["head"] = int(self.ring.header[HEAD])
+        self.commands.put(("end", payload))
+
+    @property
+    def overflow(self) -> int:
+        if getattr(self, "final_overflow", None) is not None:
+            return self.final_overflow
+        return int(self.ring.header[OVERFLOW])
+
+    def stop(self, timeout: float = 120.0) -> list[tuple]:
+        """Wait for every trial file to be finished, then stop the process."""
+        end = time.monotonic() + timeout
+        while (len([r for r in self.finished if r[0] == "finished"]) < len(self.trials)
+               and time.monotonic() < end and self.proc.is_alive()):
+            try:
+                self._wait_result("finished", max(0.1, end - time.monotonic()))
+            except (TimeoutError, RuntimeError):
+                break
+        self.commands.put(("stop", None))
+        self.proc.join(10.0)
+        if self.proc.is_alive():
+            self.proc.terminate()
+        self.final_overflow = int(self.ring.header[OVERFLOW])
+        self.ring.close()
+        return [r for r in self.finished if r[0] == "finished"]
