@@ -17,7 +17,7 @@ from .config.base import ConfigError
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_CONFIG = ROOT / "configs" / "paper.yaml"
-SUBCOMMANDS = ("run", "bounds", "calibrate", "config-doc")
+SUBCOMMANDS = ("run", "bounds", "calibrate", "replay", "report", "config-doc")
 
 
 def _add_common(p: argparse.ArgumentParser) -> None:
@@ -95,6 +95,16 @@ def build_parser() -> argparse.ArgumentParser:
     _add_common(cal)
     cal.add_argument("--backend", choices=["can"], default="can", help="only can needs it")
     _add_can(cal)
+    rp = sub.add_parser("replay", help="read a run's MCAP logs back (recovering truncated files), "
+                        "print the per-iteration table, optionally re-log to Rerun")
+    rp.add_argument("path", type=Path, help="run directory or one trial .mcap(.part) file")
+    rp.add_argument("--rrd", type=Path, default=None, help="re-log the run into this .rrd file")
+    rp.add_argument("--dashboard", action="store_true", help="serve the re-log on 127.0.0.1")
+    rp.add_argument("--dashboard-port", type=int, default=9876, help="port of that server")
+    rep = sub.add_parser("report", help="the paper's Fig. 2-4, theta_k(t) and the loop timing "
+                         "histogram as PNG + Markdown, from the MCAP logs only")
+    rep.add_argument("path", type=Path, help="run directory")
+    rep.add_argument("--out", type=Path, default=None, help="report directory (default RUN/report)")
     b = sub.add_parser("bounds", help="the bounds (7)-(8) and the sampled-loop gain check")
     _add_common(b)
     sub.add_parser("config-doc", help="print the key-by-key configuration reference (Markdown)")
@@ -147,6 +157,24 @@ def cmd_bounds(args, out) -> int:
 
     exp, robot, units, ref, bounds, theta_star, gains = _prepare(args)
     print_bounds(out, exp, bounds, theta_star, gains)
+    return 0
+
+
+def cmd_replay(args, out) -> int:
+    from .replay import load_run, print_replay, relog_to_rerun, write_report
+
+    trials = load_run(args.path)
+    if not trials:
+        out.print(f"no trial logs under {args.path}")
+        return 1
+    print_replay(out, trials)
+    if args.command == "report":
+        md = write_report(trials, args.out or args.path / "report")
+        out.print(f"report: {md}")
+    elif args.rrd or args.dashboard:
+        uri = relog_to_rerun(trials, str(args.rrd) if args.rrd else None, args.dashboard,
+                             args.dashboard_port)
+        out.print(f"re-logged to {args.rrd or uri}")
     return 0
 
 
@@ -271,6 +299,8 @@ def main(argv: list[str] | None = None) -> int:
             return cmd_bounds(args, out)
         if args.command == "calibrate":
             return cmd_calibrate(args, out)
+        if args.command in ("replay", "report"):
+            return cmd_replay(args, out)
         return cmd_run(args, out)
     except ConfigError as exc:
         print(f"ailc-hw: configuration error, nothing was started:\n{exc}", file=sys.stderr)

@@ -58,7 +58,7 @@ def joint_state_json(r: np.ndarray) -> bytes:
     """One /joint_states message. q and q_d keep every bit (the report recomputes e_sum from them
     to the last digit); qbar, nu, tau and theta keep 7 significant digits (float32 precision),
     which keeps a 20 s trial under 5 MB."""
-    return (f'{{"slot":{int(r[R.COL_SLOT])},"t":{r[R.COL_T]!r},'
+    return (f'{{"slot":{int(r[R.COL_SLOT])},"t":{float(r[R.COL_T])!r},'
             f'"lateness_ns":{int(r[R.COL_LATENESS_NS])},"theta":{r[R.COL_THETA]:.7g},'
             f'"q":[{_exact(r[R.COL_Q:R.COL_QD])}],"q_d":[{_exact(r[R.COL_QD:R.COL_QBAR])}],'
             f'"qbar":[{_short(r[R.COL_QBAR:R.COL_NU])}],"nu":[{_short(r[R.COL_NU:R.COL_TAU])}],'

@@ -1,0 +1,206 @@
+"""Read a run back from its MCAP logs alone: the per-iteration table, a re-log to Rerun, and the
+report (the paper's Fig. 2-4, theta_k(t), the loop timing histogram) as PNG files and Markdown."""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .telemetry.mcap_log import read_trial, trial_files
+
+
+def e_sum_from_log(js: dict) -> float:
+    """The paper's e_sum = sup_t sum_i |qtilde_i(t)| from the logged q_d and q."""
+    if js["count"] == 0:
+        return float("nan")
+    return float(np.max(np.sum(np.abs(js["q_d"] - js["q"]), axis=1)))
+
+
+def load_run(path: Path) -> list[dict]:
+    """Every trial of a run directory (or one trial file), read and summarised."""
+    path = Path(path)
+    files = [path] if path.is_file() else trial_files(path)
+    trials = []
+    for f in files:
+        t = read_trial(f)
+        meta = t["metadata"].get("trial", {})
+        js = t["joint_states"]
+        learning = t["learning"][0] if t["learning"] else {}
+        timing = t["timing"][0] if t["timing"] else {}
+        trips = [e for e in t["events"] if e["kind"] == "trip"]
+        t.update({"set": meta.get("set", f.parent.name), "k": int(meta.get("k", len(trials))),
+                  "tau_b": float(meta.get("tau_b", "nan")), "tau_f": float(meta.get("tau_f", "nan")),
+                  "e_sum": e_sum_from_log(js), "law": learning.get("law", "?"),
+                  "theta_max": float(np.max(learning["theta"])) if learning.get("theta") else
+                  float(np.max(js["theta"])) if js["count"] else float("nan"),
+                  "misses": timing.get("misses", 0), "tripped": trips[0]["detail"] if trips else None})
+        trials.append(t)
+    return trials
+
+
+def print_replay(console, trials: list[dict]) -> None:
+    from rich.table import Table
+
+    tab = Table(title="replay from the MCAP logs")
+    for col in ("set", "k", "e_sum [rad]", "law", "max theta", "misses", "samples", "messages",
+                "file"):
+        tab.add_column(col, justify="right")
+    for t in trials:
+        note = " (recovered)" if t["recovered"] else ""
+        tab.add_row(t["set"], str(t["k"]), f"{t['e_sum']:.5f}", t["law"], f"{t['theta_max']:.4g}",
+                    str(t["misses"]), str(t["joint_states"]["count"]), str(t["messages"]),
+                    Path(t["path"]).name + note)
+    console.print(tab)
+    for t in trials:
+        if t["recovered"]:
+            console.print(f"{t['path']}: truncated file, {t['messages']} intact messages recovered "
+                          f"({t['joint_states']['count']} joint states, slots "
+                          f"{int(t['joint_states']['slot'][0]) if t['joint_states']['count'] else '-'}"
+                          f"..{int(t['joint_states']['slot'][-1]) if t['joint_states']['count'] else '-'})")
+
+
+def robot_from_log(trial: dict):
+    """The robot description attached to the log (not the one on disk today)."""
+    from .robot import load
+
+    text = trial["attachments"].get("robot.yaml")
+    if text is None:
+        raise ValueError(f"{trial['path']}: no robot.yaml attachment")
+    with tempfile.NamedTemporaryFile("wb", suffix=".yaml", delete=False) as f:
+        f.write(text)
+    return load(f.name)
+
+
+def relog_to_rerun(trials: list[dict], rrd: str | None, serve: bool, port: int = 9876) -> str | None:
+    from .telemetry import ring as R
+    from .telemetry.dashboard import Dashboard
+
+    if not trials:
+        return None
+    first = trials[0]
+    dt = float(first["metadata"].get("trial", {}).get("dt", "0.001"))
+    js0 = first["joint_states"]
+    robot_file = tempfile.NamedTemporaryFile("wb", suffix=".yaml", delete=False)
+    robot_file.write(first["attachments"]["robot.yaml"])
+    robot_file.close()
+    duration = (int(js0["slot"][-1]) + 1) * dt if js0["count"] else 1.0
+    dash = Dashboard(robot_file.name, dt, duration, rrd=rrd, serve=serve, port=port,
+                     reference_xyz=None)
+    for t in trials:
+        js = t["joint_states"]
+        dash.begin_trial({"k": t["k"]})
+        if js["count"]:
+            rows = np.zeros((js["count"], R.N_COLS))
+            rows[:, R.COL_SLOT] = js["slot"]
+            rows[:, R.COL_T] = js["t"]
+            rows[:, R.COL_START_NS] = js["start_ns"]
+            rows[:, R.COL_LATENESS_NS] = js["lateness_ns"]
+            rows[:, R.COL_THETA] = js["theta"]
+            for key, col in (("q", R.COL_Q), ("q_d", R.COL_QD), ("qbar", R.COL_QBAR),
+                             ("nu", R.COL_NU), ("tau", R.COL_TAU)):
+                rows[:, col:col + 6] = js[key]
+            for start in range(0, rows.shape[0], 2000):
+                dash.add_rows(rows[start:start + 2000])
+        dash.end_trial({"learning": t["learning"][0] if t["learning"] else None,
+                        "timing": t["timing"][0] if t["timing"] else None, "set": t["set"]})
+    uri = dash.uri
+    dash.close()
+    return uri
+
+
+def write_report(trials: list[dict], out_dir: Path) -> Path:
+    """The paper's figures and a Markdown summary, from the logs only."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    sets: dict[str, list[dict]] = {}
+    for t in trials:
+        sets.setdefault(t["set"], []).append(t)
+    for s in sets.values():
+        s.sort(key=lambda t: t["k"])
+    lines = ["# ailc-hw report", "", "Computed from the MCAP trial logs only.", ""]
+    # Fig. 4: e_sum vs iteration
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for name, s in sets.items():
+        ax.plot([t["k"] for t in s], [t["e_sum"] for t in s], "o-",
+                label=f"{name} (tau_f = {s[0]['tau_f']:g} s)")
+    ax.set_xlabel("iteration k")
+    ax.set_ylabel("e_sum = sup_t sum_i |qtilde_i| [rad]")
+    ax.set_title("Fig. 4: e_sum vs iteration")
+    ax.grid(True)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(out_dir / "fig4_e_sum.png", dpi=120)
+    plt.close(fig)
+    lines += ["![e_sum vs iteration](fig4_e_sum.png)", ""]
+    robot = robot_from_log(trials[0])
+    for name, s in sets.items():
+        lines += [f"## set {name} (tau_b = {s[0]['tau_b']:g} s, tau_f = {s[0]['tau_f']:g} s)", "",
+                  "| k | e_sum [rad] | law | max theta | misses | samples | recovered |",
+                  "|---|---|---|---|---|---|---|"]
+        for t in s:
+            lines.append(f"| {t['k']} | {t['e_sum']!r} | {t['law']} | {t['theta_max']:.5g} | "
+                         f"{t['misses']} | {t['joint_states']['count']} | {t['recovered']} |")
+        lines.append("")
+        # Fig. 2/3: desired and actual Cartesian paths at the first and last iteration
+        fig, ax = plt.subplots(figsize=(5, 5))
+        first, last = s[0], s[-1]
+        xd = np.array([robot.fk(q)[:3, 3] for q in first["joint_states"]["q_d"][::20]])
+        ax.plot(xd[:, 0], xd[:, 1], "k--", label="desired")
+        for t, style in ((first, "r-"), (last, "b-")):
+            x = np.array([robot.fk(q)[:3, 3] for q in t["joint_states"]["q"][::20]])
+            ax.plot(x[:, 0], x[:, 1], style, label=f"actual, k = {t['k']}")
+        ax.set_xlabel("x [m]")
+        ax.set_ylabel("y [m]")
+        ax.set_aspect("equal")
+        ax.set_title(f"Fig. 2/3 ({name}): flange path in the horizontal plane")
+        ax.legend()
+        fig.tight_layout()
+        fig.savefig(out_dir / f"fig23_path_{name}.png", dpi=120)
+        plt.close(fig)
+        # theta_k(t) per iteration
+        fig, ax = plt.subplots(figsize=(7, 4))
+        for t in s:
+            if t["learning"] and t["learning"][0].get("theta"):
+                th = np.asarray(t["learning"][0]["theta"])
+                ax.plot(np.arange(th.size) * float(t["learning"][0]["dt"]), th, lw=0.8,
+                        label=f"k = {t['k']}")
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("theta_k(t)")
+        ax.set_title(f"theta_k(t), set {name}")
+        ax.grid(True)
+        if len(s) <= 10:
+            ax.legend(fontsize=7)
+        fig.tight_layout()
+        fig.savefig(out_dir / f"theta_{name}.png", dpi=120)
+        plt.close(fig)
+        lines += [f"![paths {name}](fig23_path_{name}.png)", f"![theta {name}](theta_{name}.png)", ""]
+    # loop timing histogram
+    lat = np.concatenate([np.asarray(t["timing"][0]["lateness_ns"]) for t in trials
+                          if t["timing"]] or [np.zeros(1)]) / 1e3
+    cyc = np.concatenate([np.asarray(t["timing"][0]["read_ns"]) + t["timing"][0]["compute_ns"]
+                          + np.asarray(t["timing"][0]["write_ns"]) for t in trials
+                          if t["timing"]] or [np.zeros(1)]) / 1e3
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.5))
+    axes[0].hist(cyc, bins=100, log=True)
+    axes[0].set_xlabel("cycle time (read + compute + write) [us]")
+    axes[1].hist(lat, bins=100, log=True)
+    axes[1].set_xlabel("lateness [us]")
+    fig.tight_layout()
+    fig.savefig(out_dir / "loop_timing.png", dpi=120)
+    plt.close(fig)
+    lines += ["## loop timing", "", f"cycle time p50 {np.percentile(cyc, 50):.1f} us, p99 "
+              f"{np.percentile(cyc, 99):.1f} us; lateness p99 {np.percentile(lat, 99):.1f} us, max "
+              f"{lat.max():.1f} us", "", "![loop timing](loop_timing.png)", ""]
+    md = out_dir / "report.md"
+    md.write_text("\n".join(lines))
+    (out_dir / "report.json").write_text(json.dumps(
+        {name: [{"k": t["k"], "e_sum": t["e_sum"]} for t in s] for name, s in sets.items()}))
+    return md
