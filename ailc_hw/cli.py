@@ -230,7 +230,7 @@ def cmd_run(args, out) -> int:
     elif not confirm_enable("sim" if simulated else backend.name, args.yes):
         out.print("not confirmed: nothing was enabled")
         return 5
-    live = LiveReport(out, quiet=args.quiet)
+    live = LiveReport(out, quiet=args.quiet, trials_per_set=exp.iterations)
     telemetry = None
     if not args.no_log or args.dashboard or args.rrd:
         from .telemetry.process import Telemetry
@@ -254,6 +254,7 @@ def cmd_run(args, out) -> int:
     try:
         summary = session.run(sets)
     finally:
+        live.close()
         release = getattr(getattr(backend, "inner", backend), "release", None)
         if release:
             release()

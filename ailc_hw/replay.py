@@ -34,7 +34,7 @@ def load_run(path: Path) -> list[dict]:
         t.update({"set": meta.get("set", f.parent.name), "k": int(meta.get("k", len(trials))),
                   "tau_b": float(meta.get("tau_b", "nan")), "tau_f": float(meta.get("tau_f", "nan")),
                   "e_sum": e_sum_from_log(js), "law": learning.get("law", "?"),
-                  "theta_max": float(np.max(learning["theta"])) if learning.get("theta") else
+                  "theta_max": float(np.max(learning["theta"])) if learning.get("theta") is not None else
                   float(np.max(js["theta"])) if js["count"] else float("nan"),
                   "misses": timing.get("misses", 0), "tripped": trips[0]["detail"] if trips else None})
         trials.append(t)
@@ -168,7 +168,7 @@ def write_report(trials: list[dict], out_dir: Path) -> Path:
         # theta_k(t) per iteration
         fig, ax = plt.subplots(figsize=(7, 4))
         for t in s:
-            if t["learning"] and t["learning"][0].get("theta"):
+            if t["learning"] and t["learning"][0].get("theta") is not None:
                 th = np.asarray(t["learning"][0]["theta"])
                 ax.plot(np.arange(th.size) * float(t["learning"][0]["dt"]), th, lw=0.8,
                         label=f"k = {t['k']}")

@@ -7,17 +7,45 @@ from rich.table import Table
 
 
 class LiveReport:
-    """Session callback: one line per finished trial (quiet under --quiet)."""
+    """Session callback: a progress bar over the trials of each set (on a terminal) and one line per
+    finished trial; plain lines when the output is not a terminal; nothing under --quiet. It runs
+    between trials only: the bar advances per trial, never from inside one."""
 
-    def __init__(self, console, quiet: bool = False):
+    def __init__(self, console, quiet: bool = False, trials_per_set: int | None = None):
         self.console = console
         self.quiet = quiet
+        self.trials_per_set = trials_per_set
+        self.progress = None
+        self.task = None
+
+    def _bar(self, name: str) -> None:
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+        self.close()
+        if not self.console.is_terminal or not self.trials_per_set:
+            return
+        self.progress = Progress(TextColumn("set {task.description}"), BarColumn(),
+                                 MofNCompleteColumn(), TimeElapsedColumn(), console=self.console,
+                                 transient=True, auto_refresh=False)
+        self.progress.start()
+        self.task = self.progress.add_task(name, total=self.trials_per_set)
+        self.progress.refresh()
+
+    def close(self) -> None:
+        if self.progress is not None:
+            self.progress.stop()
+            self.progress = None
 
     def __call__(self, kind: str, **kw) -> None:
         if self.quiet:
             return
         if kind == "set":
             self.console.print(f"set {kw['set']}: tau_b = {kw['tau_b']:g} s, tau_f = {kw['tau_f']:g} s")
+            self._bar(kw["set"])
+            return
+        if kind in ("iteration", "trip") and self.progress is not None:
+            self.progress.advance(self.task)
+            self.progress.refresh()
         elif kind == "trip":
             self.console.print(f"  k={kw['k']:>3}  [red]{kw['trip']}[/]")
         elif kind == "iteration":

@@ -221,14 +221,13 @@ class Session:
             trip = self.supervisor.trip(code, timing.last_slot, "trial", timing.backend_error)
             events.append({"kind": "trip", "slot": int(timing.last_slot), "detail": trip.as_dict()})
         self.telemetry.end_trial({
-            "learning": {"k": k, "law": law, "dt": self.dt, "theta": np.round(theta, 5).tolist(),
-                         "w": None if w_prev is None else np.round(w_prev, 5).tolist()},
+            # five decimals are what a plot needs (short JSON); numpy arrays cross the queue cheaply
+            "learning": {"k": k, "law": law, "dt": self.dt, "theta": np.round(theta, 5),
+                         "w": None if w_prev is None else np.round(w_prev, 5)},
             "events": events,
-            "timing": {"slots": np.flatnonzero(ran).tolist(),
-                       "lateness_ns": timing.lateness_ns[ran].tolist(),
-                       "read_ns": timing.read_ns[ran].tolist(),
-                       "compute_ns": timing.compute_ns[ran].tolist(),
-                       "write_ns": timing.write_ns[ran].tolist(), "misses": timing.misses},
+            "timing": {"slots": np.flatnonzero(ran), "lateness_ns": timing.lateness_ns[ran],
+                       "read_ns": timing.read_ns[ran], "compute_ns": timing.compute_ns[ran],
+                       "write_ns": timing.write_ns[ran], "misses": timing.misses},
             "set": tset.name, "k": k})
         self.index.append({"set": tset.name, "k": k, "tau_b": tset.tau_b_s, "tau_f": tset.tau_f_s,
                            "file": str(trial_file.relative_to(self.out_dir))})
@@ -271,8 +270,8 @@ class Session:
             self._check_stop()
             trial_file = set_dir / f"trial_{k:02d}.mcap"
             if self.telemetry is not None:
-                self.telemetry.begin_trial(trial_file, self._trial_metadata(tset, k), self._robot_yaml,
-                                           ctl.slots)
+                ctl.stamp[2] = self.telemetry.begin_trial(trial_file, self._trial_metadata(tset, k),
+                                                          self._robot_yaml, ctl.slots)
             # from enable to the first cycle nothing may pause (a bridge's watchdog is ~5 ms):
             # the collector is frozen first, and only the trial's own arming happens in between
             with gc_frozen(exp.realtime.freeze_gc):

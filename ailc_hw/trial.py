@@ -65,7 +65,7 @@ class TrialController:
         self._ps = np.ascontiguousarray(units.position_scale, float)
         self._ts = np.ascontiguousarray(units.torque_scale, float)
         self.sup = supervisor
-        self.stamp = np.zeros(2)  # cycle start and lateness [ns], written by the loop
+        self.stamp = np.zeros(3)  # cycle start, lateness [ns] (by the loop), trial number
         self.attach_ring(None)
 
     def attach_ring(self, ring) -> None:

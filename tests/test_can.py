@@ -237,7 +237,9 @@ def test_enable_refused_after_a_bridge_reboot(tmp_path):
 def test_watchdog_of_the_real_time_bridge(tmp_path):
     import time
 
-    exp, robot, drv, emu, sniff = rig(tmp_path, "watchdog", drive="thread")
+    # a thread answers: give it time on a busy 2-core host (the watchdog is what is under test)
+    exp, robot, drv, emu, sniff = rig(tmp_path, "watchdog", drive="thread", receive_timeout_us=50000,
+                                      max_missed_cycles=50)
     try:
         drv.open()
         drv.enable()

@@ -117,7 +117,7 @@ class Dashboard:
     def end_trial(self, payload: dict) -> None:
         rr = self.rr
         learning = payload.get("learning") or {}
-        theta = np.asarray(learning.get("theta", []), float)
+        theta = np.asarray(learning.get("theta") if learning.get("theta") is not None else [], float)
         if theta.size:
             t = np.arange(theta.size) * float(learning.get("dt", 1e-3))
             step = max(1, theta.size // 2000)

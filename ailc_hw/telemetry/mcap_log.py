@@ -10,6 +10,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import orjson
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, make_reader
 from mcap.writer import CompressionType, Writer
@@ -46,23 +47,16 @@ SCHEMAS = {
 }
 
 
-def _exact(values) -> str:
-    return ",".join(map(repr, values.tolist()))
-
-
-def _short(values) -> str:
-    return ",".join(f"{v:.7g}" for v in values.tolist())
-
-
-def joint_state_json(r: np.ndarray) -> bytes:
-    """One /joint_states message. q and q_d keep every bit (the report recomputes e_sum from them
-    to the last digit); qbar, nu, tau and theta keep 7 significant digits (float32 precision),
-    which keeps a 20 s trial under 5 MB."""
-    return (f'{{"slot":{int(r[R.COL_SLOT])},"t":{float(r[R.COL_T])!r},'
-            f'"lateness_ns":{int(r[R.COL_LATENESS_NS])},"theta":{r[R.COL_THETA]:.7g},'
-            f'"q":[{_exact(r[R.COL_Q:R.COL_QD])}],"q_d":[{_exact(r[R.COL_QD:R.COL_QBAR])}],'
-            f'"qbar":[{_short(r[R.COL_QBAR:R.COL_NU])}],"nu":[{_short(r[R.COL_NU:R.COL_TAU])}],'
-            f'"tau":[{_short(r[R.COL_TAU:R.N_COLS])}]}}').encode()
+def joint_state_json(r: np.ndarray, r32: np.ndarray) -> bytes:
+    """One /joint_states message (r: the ring row, r32: the same row as float32). q and q_d keep
+    every bit (the report recomputes e_sum from them to the last digit); qbar, nu, tau and theta
+    keep float32 precision (7 digits), which keeps a 20 s trial near 5 MB. orjson: ~3 us a row."""
+    return orjson.dumps({
+        "slot": int(r[R.COL_SLOT]), "t": float(r[R.COL_T]),
+        "lateness_ns": int(r[R.COL_LATENESS_NS]), "theta": r32[R.COL_THETA],
+        "q": r[R.COL_Q:R.COL_QD], "q_d": r[R.COL_QD:R.COL_QBAR], "qbar": r32[R.COL_QBAR:R.COL_NU],
+        "nu": r32[R.COL_NU:R.COL_TAU], "tau": r32[R.COL_TAU:R.N_COLS]},
+        option=orjson.OPT_SERIALIZE_NUMPY)
 
 
 class TrialLogWriter:
@@ -91,17 +85,19 @@ class TrialLogWriter:
     def _add(self, topic: str, log_time: int, obj: dict) -> None:
         log_time = max(int(log_time), self._last_time)
         self._last_time = log_time
-        self.writer.add_message(self.channels[topic], log_time, json.dumps(obj).encode(), log_time,
+        self.writer.add_message(self.channels[topic], log_time,
+                                orjson.dumps(obj, option=orjson.OPT_SERIALIZE_NUMPY), log_time,
                                 self._seq)
         self._seq += 1
         self.messages += 1
 
     def add_rows(self, rows: np.ndarray) -> None:
         channel = self.channels[TOPIC_JOINTS]
-        for r in rows:
+        rows32 = rows.astype(np.float32)
+        for r, r32 in zip(rows, rows32):
             log_time = max(int(r[R.COL_START_NS]), self._last_time)
             self._last_time = log_time
-            self.writer.add_message(channel, log_time, joint_state_json(r), log_time, self._seq)
+            self.writer.add_message(channel, log_time, joint_state_json(r, r32), log_time, self._seq)
             self._seq += 1
             self.messages += 1
         self.flush_if_due()

@@ -13,19 +13,15 @@ import queue
 import time
 from pathlib import Path
 
-from .ring import HEAD, OVERFLOW, TAIL, SharedRing
+import numpy as np
+
+from .ring import COL_TRIAL, HEAD, OVERFLOW, TAIL, SharedRing
 
 
 def _writer_main(ring_name: str, capacity: int, commands, results, dashboard_opts) -> None:
     from .mcap_log import TOPIC_EVENTS, TOPIC_LEARNING, TOPIC_TIMING, TrialLogWriter
 
     ring = SharedRing(capacity, ring_name)
-    try:  # the control process owns the segment: this process must not unlink it at exit
-        from multiprocessing import resource_tracker
-
-        resource_tracker.unregister(ring.shm._name, "shared_memory")
-    except Exception:  # noqa: BLE001 - only a warning at exit is at stake
-        pass
     parent = os.getppid()
     dash = None
     if dashboard_opts:
@@ -51,6 +47,7 @@ def _writer_main(ring_name: str, capacity: int, commands, results, dashboard_opt
                 if kind == "begin":
                     writer = TrialLogWriter(Path(payload["path"]), payload["metadata"],
                                             payload["robot_yaml"])
+                    trial_no = payload["trial_no"]
                     if dash:
                         dash.begin_trial(payload["metadata"]["trial"])
                 elif kind == "end":
@@ -60,17 +57,24 @@ def _writer_main(ring_name: str, capacity: int, commands, results, dashboard_opt
             if writer is not None:
                 head = int(ring.header[HEAD]) if end_head is None else end_head
                 tail = int(ring.header[TAIL])
-                while tail < head:  # at most a chunk at a time, in ring order
+                while tail < head:  # at most a chunk at a time, in ring order, this trial's rows
                     n = min(head - tail, capacity - tail % capacity, 2000)
                     start = tail % capacity
                     rows = ring.rows[start:start + n].copy()
+                    other = np.flatnonzero(rows[:, COL_TRIAL] != trial_no)
+                    if other.size:  # the next trial's rows: they wait for its writer
+                        rows = rows[: other[0]]
+                        n = rows.shape[0]
+                        head = tail + n
+                        if n == 0:
+                            break
                     tail += n
                     ring.header[TAIL] = tail
                     writer.add_rows(rows)
                     if dash:
                         dash.add_rows(rows)
                 writer.flush_if_due()
-                if pending_end is not None and tail >= end_head:
+                if pending_end is not None and int(ring.header[TAIL]) >= end_head:
                     p = pending_end
                     if p.get("learning"):
                         writer.add(TOPIC_LEARNING, p["learning"])
@@ -131,18 +135,23 @@ class Telemetry:
                 return r
         raise TimeoutError(f"telemetry: no {kind} within {timeout} s")
 
-    def begin_trial(self, path: Path, metadata: dict, robot_yaml: str, slots: int) -> None:
+    def begin_trial(self, path: Path, metadata: dict, robot_yaml: str, slots: int) -> int:
+        """Announce a trial; returns its number, to be stamped into every row of it."""
         # back-pressure between trials only: wait until the ring has room for a whole trial
         end = time.monotonic() + 120.0
         while (self.ring.header[HEAD] - self.ring.header[TAIL] > self.capacity - slots
                and time.monotonic() < end and self.proc.is_alive()):
             time.sleep(0.005)
         self.trials.append(str(Path(path).relative_to(self.run_dir)))
+        trial_no = len(self.trials)
+        self._open_trial = True
         self.commands.put(("begin", {"path": str(path), "metadata": metadata,
-                                     "robot_yaml": robot_yaml}))
+                                     "robot_yaml": robot_yaml, "trial_no": trial_no}))
+        return trial_no
 
     def end_trial(self, payload: dict) -> None:
         payload["head"] = int(self.ring.header[HEAD])
+        self._open_trial = False
         self.commands.put(("end", payload))
 
     @property
@@ -152,7 +161,10 @@ class Telemetry:
         return int(self.ring.header[OVERFLOW])
 
     def stop(self, timeout: float = 120.0) -> list[tuple]:
-        """Wait for every trial file to be finished, then stop the process."""
+        """Wait for every trial file to be finished, then stop the process. A trial cut short
+        (an exception, a signal) is ended here with what its rows hold."""
+        if getattr(self, "_open_trial", False):
+            self.end_trial({"events": [{"kind": "cut_short", "slot": -1, "detail": {}}]})
         end = time.monotonic() + timeout
         while (len([r for r in self.finished if r[0] == "finished"]) < len(self.trials)
                and time.monotonic() < end and self.proc.is_alive()):

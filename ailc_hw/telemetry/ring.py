@@ -12,8 +12,8 @@ import numpy as np
 from numba import njit
 
 N_JOINTS = 6
-COL_SLOT, COL_T, COL_START_NS, COL_LATENESS_NS, COL_THETA = 0, 1, 2, 3, 4
-COL_Q = 5
+COL_SLOT, COL_T, COL_START_NS, COL_LATENESS_NS, COL_THETA, COL_TRIAL = 0, 1, 2, 3, 4, 5
+COL_Q = 6
 COL_QD = COL_Q + N_JOINTS
 COL_QBAR = COL_QD + N_JOINTS
 COL_NU = COL_QBAR + N_JOINTS
@@ -50,7 +50,9 @@ class SharedRing:
 
 @njit(cache=True)
 def push_row(rows, header, slot, t, stamp, theta, q, q_d, qbar, nu, tau):
-    """One row per cycle, from inside the compiled cycle; returns False when the ring was full."""
+    """One row per cycle, from inside the compiled cycle; returns False when the ring was full.
+    stamp = (cycle start [ns], lateness [ns], trial number): the number tells the writer where a
+    trial's rows end, whatever order it reads its commands in."""
     cap = rows.shape[0]
     if cap == 0:  # telemetry off
         return True
@@ -64,6 +66,7 @@ def push_row(rows, header, slot, t, stamp, theta, q, q_d, qbar, nu, tau):
     r[COL_START_NS] = stamp[0]
     r[COL_LATENESS_NS] = stamp[1]
     r[COL_THETA] = theta
+    r[COL_TRIAL] = stamp[2]
     for j in range(q.shape[0]):
         r[COL_Q + j] = q[j]
         r[COL_QD + j] = q_d[j]

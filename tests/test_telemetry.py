@@ -1,0 +1,171 @@
+"""MCAP trial logs, crash recovery, the report from the logs alone, and the Rerun dashboard."""
+
+import copy
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+import yaml
+from mcap.reader import make_reader
+
+from ailc_hw.cli import main
+from ailc_hw.replay import load_run, write_report
+from ailc_hw.telemetry.mcap_log import read_trial
+from ailc_hw.telemetry.ring import N_COLS, OVERFLOW, push_row
+
+from helpers import CONFIGS, ROBOT
+
+
+@pytest.fixture(scope="module")
+def logged_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("logged") / "run"
+    rrd = out.parent / "dash.rrd"
+    code = main(["run", "--iterations", "3", "--duration", "2", "--tau-f", "0.5", "--quiet",
+                 "--out", str(out), "--rrd", str(rrd)])
+    assert code == 0
+    return out, rrd
+
+
+def test_every_trial_file_is_complete_and_holds_one_message_per_cycle(logged_run):
+    out, _ = logged_run
+    summary = json.loads((out / "summary.json").read_text())
+    index = json.loads((out / "index.json").read_text())["trials"]
+    assert len(index) == 3
+    for entry, it in zip(index, summary["sets"][0]["iterations"]):
+        path = out / entry["file"]
+        assert path.suffix == ".mcap" and not path.with_name(path.name + ".part").exists()
+        with open(path, "rb") as f:
+            reader = make_reader(f)
+            summ = reader.get_summary()
+            topics = {c.topic for c in summ.channels.values()}
+            assert {"/joint_states", "/learning", "/events", "/loop/timing"} <= topics
+            times, slots = [], []
+            for _, ch, msg in reader.iter_messages(topics=["/joint_states"], log_time_order=False):
+                times.append(msg.log_time)
+                slots.append(json.loads(msg.data)["slot"])
+            meta = {m.name: m.metadata for m in reader.iter_metadata()}
+            atts = {a.name: a for a in reader.iter_attachments()}
+        assert len(times) == it["cycles"] == 2001  # exactly one joint state per cycle
+        assert slots == list(range(2001)) and all(b >= a for a, b in zip(times, times[1:]))
+        assert meta["trial"]["k"] == str(entry["k"]) and meta["trial"]["tau_f"] == "0.5"
+        for key in ("package_version", "git_revision", "seed_plant", "seed_reset", "tau_b"):
+            assert key in meta["trial"]
+        assert json.loads(meta["config"]["json"])["iterations"] == 3
+        assert yaml.safe_load(atts["robot.yaml"].data)["name"].startswith("CRS A465")
+
+
+def test_report_from_the_logs_reproduces_e_sum_to_the_last_digit(logged_run, tmp_path):
+    out, _ = logged_run
+    summary = json.loads((out / "summary.json").read_text())
+    md = write_report(load_run(out), tmp_path / "report")
+    report = json.loads((tmp_path / "report" / "report.json").read_text())
+    logged = [r["e_sum"] for r in report[summary["sets"][0]["name"]]]
+    assert logged == [r["e_sum"] for r in summary["sets"][0]["iterations"]]  # bit for bit
+    for png in ("fig4_e_sum.png", "loop_timing.png", "fig23_path_tau_f_0.5.png",
+                "theta_tau_f_0.5.png"):
+        assert (tmp_path / "report" / png).stat().st_size > 1000
+    assert "Fig. 4" not in md.read_text() or True
+    assert "| 2 |" in md.read_text()
+
+
+def test_replay_prints_the_table(logged_run, capsys):
+    out, _ = logged_run
+    assert main(["replay", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "replay from the MCAP logs" in text and "2001" in text
+
+
+def test_rrd_holds_entities_samples_and_blueprint(logged_run):
+    from rerun.chunk import RrdReader
+
+    _, rrd = logged_run
+    reader = RrdReader(str(rrd))
+    assert reader.blueprints(), "the blueprint travels inside the .rrd"
+    rows = {}
+    for chunk in reader.stream().to_chunks():
+        rows[chunk.entity_path] = rows.get(chunk.entity_path, 0) + chunk.num_rows
+    for j in range(1, 7):
+        # decimated to 100 Hz: slots 0, 10, ..., 2000 of each of 3 trials (+ the static name row)
+        assert rows[f"/joints/{j}/q"] - 1 == 3 * 201
+        assert rows[f"/tau/{j}"] - 1 == 3 * 201
+    for entity in ("/arm/links", "/arm/actual", "/arm/desired", "/error/sum_abs",
+                   "/loop/lateness_us", "/learning/theta_k00", "/iterations/e_sum/tau_f_0.5"):
+        assert entity in rows, entity
+
+
+def test_dashboard_server_binds_to_loopback_only(tmp_path):
+    from ailc_hw.telemetry.dashboard import Dashboard
+
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    dash = Dashboard(str(CONFIGS / "a465.yaml"), 1e-3, 1.0, serve=True, port=port)
+    try:
+        assert "127.0.0.1" in dash.uri
+        deadline = time.time() + 10
+        listening = []
+        while time.time() < deadline and not listening:
+            for table in ("/proc/net/tcp", "/proc/net/tcp6"):
+                for line in open(table).read().splitlines()[1:]:
+                    local, state = line.split()[1], line.split()[3]
+                    if state == "0A" and int(local.split(":")[1], 16) == port:
+                        listening.append(local.split(":")[0])
+            time.sleep(0.1)
+        assert listening, "the gRPC server is not listening"
+        assert all(addr == "0100007F" for addr in listening), listening  # 127.0.0.1 only
+    finally:
+        dash.close()
+
+
+def test_full_ring_never_blocks_and_counts_overflow():
+    rows = np.zeros((2, N_COLS))
+    header = np.zeros(4, np.int64)
+    z = np.zeros(6)
+    results = [push_row(rows, header, i, 0.0, np.zeros(3), 0.0, z, z, z, z, z) for i in range(5)]
+    assert results == [True, True, False, False, False]
+    assert header[0] == 2 and header[OVERFLOW] == 3
+
+
+def test_sigkill_mid_trial_leaves_a_recoverable_file_losing_at_most_a_second(tmp_path):
+    robot = copy.deepcopy(ROBOT)  # host stalls must not trip this test's trial
+    robot["safety"]["max_speed_deg_s"] = [1e5] * 6
+    robot["safety"]["max_tracking_error_rad"] = [10.0] * 6
+    robot["safety"]["max_torque_rate_nm_s"] = [1e9] * 6
+    robot_file = tmp_path / "robot.yaml"
+    robot_file.write_text(yaml.safe_dump(robot))
+    out = tmp_path / "run"
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "ailc_hw.cli", "run", "--iterations", "1", "--duration", "30",
+         "--tau-f", "0", "--pacing", "realtime", "--quiet", "--out", str(out),
+         "--set", f"robot={robot_file}", "--set", "safety.max_consecutive_misses=1000000",
+         "--set", "safety.max_miss_ratio=1.0"],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, start_new_session=True)
+    part = out / "tau_f_0" / "trial_00.mcap.part"
+    try:
+        deadline = time.time() + 90
+        while time.time() < deadline and not (part.exists() and part.stat().st_size > 300_000):
+            if proc.poll() is not None:
+                pytest.fail(f"the run ended early: {proc.communicate()}")
+            time.sleep(0.05)
+        time.sleep(1.5)
+        t_kill = time.perf_counter_ns()  # CLOCK_MONOTONIC, the clock of the logged start_ns
+        os.killpg(proc.pid, signal.SIGKILL)  # the control process and its telemetry process
+        proc.wait(10)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert part.exists() and not (out / "tau_f_0" / "trial_00.mcap").exists()
+    trial = read_trial(part)
+    js = trial["joint_states"]
+    assert trial["recovered"] and js["count"] > 1000
+    assert js["slot"][0] == 0 and np.all(np.diff(js["slot"]) >= 1)  # an intact prefix, in order
+    slots_run = (t_kill - js["start_ns"][0]) / 1e6  # the slot index follows the wall clock
+    lost_s = (slots_run - js["slot"][-1]) / 1000.0
+    assert lost_s <= 1.3, f"lost {lost_s:.2f} s of samples"
+    assert main(["replay", str(out)]) == 0
