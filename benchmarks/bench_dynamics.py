@@ -81,7 +81,7 @@ def main() -> None:
         x[n:] = 0.0
         t = 0.0
         for _ in range(20000):
-            pl.step(sim.P, sim.F, n, sim.S, W, x, g, t, 1e-3, 1)
+            pl.step(sim.P, sim.F, n, sim.S, W, x, g, sim._ext, t, 1e-3, 1)
             t += 1e-3
 
     trial()
