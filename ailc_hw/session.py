@@ -27,6 +27,8 @@ from .config.experiment import ExperimentConfig, TrialSet
 from .estimators import dirty_derivative_offline, smoother_derivative
 from .loop import DeadlinePolicy, TrialTiming, run_cycles
 from .persist import atomic_write_json, save_theta
+from .provenance import git_revision, version
+from .telemetry.trial_log import end_of_trial_payload
 from .realtime import gc_frozen, harden, scheduler_name
 from .reference import JointReference
 from .reset_move import SETTLED, ReturnMove
@@ -53,23 +55,6 @@ class Interrupted(Exception):
     def __init__(self, signum: int):
         self.signum = signum
         super().__init__(f"interrupted by {signal.Signals(signum).name}")
-
-
-def _version() -> str:
-    from . import __version__
-
-    return __version__
-
-
-def _git_revision() -> str:
-    import subprocess
-
-    try:
-        out = subprocess.run(["git", "rev-parse", "HEAD"], cwd=Path(__file__).resolve().parents[1],
-                             capture_output=True, text=True, timeout=5)
-        return out.stdout.strip() or "unknown"
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
 
 
 def e_sum(q_tilde: np.ndarray) -> float:
@@ -129,7 +114,7 @@ class Session:
         self.telemetry = telemetry
         self.index: list[dict] = []
         self._robot_yaml = Path(robot.source).read_text() if Path(robot.source).exists() else ""
-        self._run_meta = {"package_version": _version(), "git_revision": _git_revision(),
+        self._run_meta = {"package_version": version(), "git_revision": git_revision(),
                           "seed_reset": str(exp.reset.seed), "seed_plant": str(exp.plant.seed)}
 
     def _check_reset_feasible(self) -> None:
@@ -205,30 +190,14 @@ class Session:
                           "backend": self.backend.name, "units": self.exp.units,
                           "theta_star": repr(self.theta_star), **self._run_meta}}
 
-    def _end_trial_log(self, tset, k, law, theta, w_prev, timing, code, trial_file) -> None:
+    def _end_trial_log(self, tset, k, law, law_switched, theta, w_prev, timing, code,
+                       trial_file) -> None:
         if self.telemetry is None:
             return
-        ran = timing.ran
-        events = []
-        if k > 0 and law != (self.sets[-1].iterations[-1].get("law") if self.sets[-1].iterations
-                             else law):
-            events.append({"kind": "law_switch", "slot": 0, "detail": {"law": law}})
-        missed = np.flatnonzero(~ran[: timing.last_slot + 1])
-        if missed.size:
-            events.append({"kind": "deadline_miss", "slot": int(missed[0]),
-                           "detail": {"slots": missed.tolist()}})
-        if code:
-            trip = self.supervisor.trip(code, timing.last_slot, "trial", timing.backend_error)
-            events.append({"kind": "trip", "slot": int(timing.last_slot), "detail": trip.as_dict()})
-        self.telemetry.end_trial({
-            # five decimals are what a plot needs (short JSON); numpy arrays cross the queue cheaply
-            "learning": {"k": k, "law": law, "dt": self.dt, "theta": np.round(theta, 5),
-                         "w": None if w_prev is None else np.round(w_prev, 5)},
-            "events": events,
-            "timing": {"slots": np.flatnonzero(ran), "lateness_ns": timing.lateness_ns[ran],
-                       "read_ns": timing.read_ns[ran], "compute_ns": timing.compute_ns[ran],
-                       "write_ns": timing.write_ns[ran], "misses": timing.misses},
-            "set": tset.name, "k": k})
+        trip = self.supervisor.trip(code, timing.last_slot, "trial", timing.backend_error) \
+            if code else None
+        self.telemetry.end_trial(end_of_trial_payload(tset.name, k, law, law_switched, theta,
+                                                      w_prev, self.dt, timing, trip))
         self.index.append({"set": tset.name, "k": k, "tau_b": tset.tau_b_s, "tau_f": tset.tau_f_s,
                            "file": str(trial_file.relative_to(self.out_dir))})
         atomic_write_json(self.out_dir / "index.json", {"trials": self.index})
@@ -265,7 +234,7 @@ class Session:
         w_prev = None
         save_theta(set_dir / "theta_00.npy", theta)
         sup_w_history: list[float] = []
-        law = "-"
+        law = prev_law = "-"
         for k in range(exp.iterations):
             self._check_stop()
             trial_file = set_dir / f"trial_{k:02d}.mcap"
@@ -313,7 +282,9 @@ class Session:
             if counters:
                 stats["backend_counters"] = {key: counters[key] - counters_before.get(key, 0)
                                              for key in counters}
-            self._end_trial_log(tset, k, law, theta, w_prev, timing, code, trial_file)
+            self._end_trial_log(tset, k, law, law != prev_law, theta, w_prev, timing, code,
+                                trial_file)
+            prev_law = law
             if code:
                 trip = self._trip(code, timing, "trial")
                 log.error("set %s trial k=%d: %s", tset.name, k, trip)
