@@ -180,10 +180,10 @@ class CanBridgeBackend(Backend):
         got = 0
         recv = self._bus.recv
         while got != 7:
+            # past the deadline, frames already received still count (the host was late to look,
+            # not the bridge to answer): poll without waiting
             remaining = deadline - time.perf_counter()
-            if remaining <= 0.0:
-                break
-            msg = recv(remaining)
+            msg = recv(remaining if remaining > 0.0 else 0.0)
             if msg is None:
                 break
             got |= self._dispatch(msg, seq)
