@@ -303,3 +303,20 @@ def test_session_through_can_trips_on_a_bridge_fault_and_ends_with_zero_on_the_b
         assert (t1, t2, t3) == (0, 0, 0) and not ctrl & p.CTRL_ENABLE
     k_next = json.loads((tmp_path / "r" / "tau_f_0" / "learned.json").read_text())["k_next"]
     assert k_next == 1  # trial 0 (about 2100 CMD_B frames) finished and was learned from
+
+
+def test_calibrate_command_and_a_missing_bridge(tmp_path, capsys):
+    from ailc_hw.cli import main
+
+    cal = tmp_path / "cal.json"
+    assert main(["calibrate", "--backend", "can", "--can-interface", "virtual", "--bridge", "sim",
+                 "--calibration", str(cal)]) == 0
+    data = json.loads(cal.read_text())
+    assert len(data["zero_offset_counts"]) == 6 and data["pose_deg"] == [0.0] * 6
+    # no bridge on the named channel: a clear error before anything is enabled
+    code = main(["run", "--backend", "can", "--can-interface", "virtual", "--can-channel",
+                 "nobody-here", "--yes", "--iterations", "1", "--duration", "1", "--reset", "move",
+                 "--set", "reset.delta_q=0.5", "--no-log", "--out", str(tmp_path / "r"),
+                 "--calibration", str(cal)])
+    assert code == 6
+    assert "no heartbeat from bridge node 1" in capsys.readouterr().err

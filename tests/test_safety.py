@@ -220,3 +220,15 @@ def test_sigterm_to_a_running_ailc_hw(tmp_path):
     assert "backend closed with zero torque" in (out / "session.log").read_text()
     k_next, theta, _ = load_learned(out / "tau_f_0")
     assert k_next >= 1 and theta.max() > 0
+
+
+def test_saturation_storm_is_counted_and_ends_safely(tmp_path):
+    # a 150 N m push on joint 2 for 0.3 s: the controller answers with more than the clamp allows
+    overrides = {"plant.faults": [fault("saturation_storm", trial=1, cycle=200, duration=300,
+                                        joint=2, value=150.0)],
+                 "safety.continue_after_trip": True}
+    s, _, sim, sets = session(tmp_path, overrides)
+    summary = s.run(sets)
+    it = summary["sets"][0]["iterations"][1]
+    assert it["supervisor_clamps"] > 0 or "tripped" in it  # counted, never silent
+    assert_safe_end(s, sim, summary, "completed", "some")
