@@ -70,8 +70,8 @@ def test_report_from_the_logs_reproduces_e_sum_to_the_last_digit(logged_run, tmp
     for png in ("fig4_e_sum.png", "loop_timing.png", "fig23_path_tau_f_0.5.png",
                 "theta_tau_f_0.5.png"):
         assert (tmp_path / "report" / png).stat().st_size > 1000
-    assert "Fig. 4" not in md.read_text() or True
-    assert "| 2 |" in md.read_text()
+    text = md.read_text()
+    assert "![e_sum vs iteration](fig4_e_sum.png)" in text and "| 2 |" in text
 
 
 def test_replay_prints_the_table(logged_run, capsys):
