@@ -230,5 +230,6 @@ def test_saturation_storm_is_counted_and_ends_safely(tmp_path):
     s, _, sim, sets = session(tmp_path, overrides)
     summary = s.run(sets)
     it = summary["sets"][0]["iterations"][1]
-    assert it["supervisor_clamps"] > 0 or "tripped" in it  # counted, never silent
+    assert it["supervisor_clamps"] > 100  # the clamp worked for hundreds of cycles, counted
+    assert it["tripped"]["reason"] == "estimated joint speed limit"  # then the push won
     assert_safe_end(s, sim, summary, "completed", "some")
