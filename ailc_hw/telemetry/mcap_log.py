@@ -42,8 +42,10 @@ SCHEMAS = {
     TOPIC_TIMING: ("ailc_hw.LoopTiming", {
         "type": "object", "title": "ailc_hw.LoopTiming",
         "description": "per-cycle phase times of the slots that ran [ns]",
-        "properties": {"slots": _VEC, "lateness_ns": _VEC, "read_ns": _VEC, "compute_ns": _VEC,
-                       "write_ns": _VEC, "misses": {"type": "integer"}}}),
+        "properties": {"slots": {"type": ["array", "null"],
+                                 "description": "slots that ran; null = all of 0..cycles-1"},
+                       "cycles": {"type": "integer"}, "lateness_ns": _VEC, "read_ns": _VEC,
+                       "compute_ns": _VEC, "write_ns": _VEC, "misses": {"type": "integer"}}}),
 }
 
 

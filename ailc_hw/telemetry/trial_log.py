@@ -18,11 +18,14 @@ def end_of_trial_payload(set_name: str, k: int, law: str, law_switched: bool, th
     if trip is not None:
         events.append({"kind": "trip", "slot": int(timing.last_slot), "detail": trip.as_dict()})
     return {
-        # five decimals are what a plot needs (short JSON); numpy arrays cross the queue cheaply
+        # what a plot needs, in short JSON (theta to 1e-5, w to 1e-4 in controller units);
+        # numpy arrays cross the queue cheaply
         "learning": {"k": k, "law": law, "dt": dt, "theta": np.round(theta, 5),
-                     "w": None if w_prev is None else np.round(w_prev, 5)},
+                     "w": None if w_prev is None else np.round(w_prev, 4)},
         "events": events,
-        "timing": {"slots": np.flatnonzero(ran), "lateness_ns": timing.lateness_ns[ran],
+        # slots that ran: all of 0..cycles-1 unless some were skipped (then listed)
+        "timing": {"slots": np.flatnonzero(ran) if missed.size else None,
+                   "cycles": int(ran.sum()), "lateness_ns": timing.lateness_ns[ran],
                    "read_ns": timing.read_ns[ran], "compute_ns": timing.compute_ns[ran],
                    "write_ns": timing.write_ns[ran], "misses": timing.misses},
         "set": set_name, "k": k}
