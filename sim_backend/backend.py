@@ -68,6 +68,7 @@ class SimBackend(Backend):
         self._dir = robot.encoder_direction.astype(np.float64)
         self._rng = np.random.default_rng(plant.seed)
         self._noise = np.zeros((1, n))
+        self._quantise = bool(plant.encoder_quantisation)
         self._ext = np.zeros(n)
         self.faults = FaultSchedule(plant.faults)
 
@@ -93,7 +94,7 @@ class SimBackend(Backend):
         x, W, q, c = self.x.copy(), self.W.copy(), np.zeros(self.n_joints), self.counts.copy()
         pl.step(self.P, self.F, self.n_joints, self.S, W, x, np.zeros(self.n_joints), self._ext,
                 self.t, self.dt, self.cfg.substeps)
-        pl.measure(x, self.n_joints, self._cpr, self._dir, True, q, q, c)
+        pl.measure(x, self.n_joints, self._cpr, self._dir, True, self._noise, 0, q, c)
 
     @property
     def q_true(self) -> np.ndarray:
@@ -140,10 +141,8 @@ class SimBackend(Backend):
     def _read(self, q_out: np.ndarray) -> float:
         if self._wall:
             self._advance_to_wall_clock()
-        noise = self._noise
-        row = noise[0] if noise.shape[0] == 1 else noise[min(self.cycle, noise.shape[0] - 1)]
-        pl.measure(self.x, self.n_joints, self._cpr, self._dir, self.cfg.encoder_quantisation,
-                   row, q_out, self.counts)
+        pl.measure(self.x, self.n_joints, self._cpr, self._dir, self._quantise, self._noise,
+                   self.cycle, q_out, self.counts)
         if self.faults.faults and self.faults.on_read(self.cycle, q_out, self.counts, self._cpr):
             raise HALTimeout(f"no encoder sample within {self.robot.config.safety.read_timeout_ms} ms"
                              f" (injected at cycle {self.cycle})")

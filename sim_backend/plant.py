@@ -106,11 +106,13 @@ def step(P, F, n, S, W, x, tau_cmd, ext, t, dt, substeps):
 
 
 @njit(cache=True)
-def measure(x, n, counts_per_rev, direction, quantise, noise_row, q_out, counts_out):
-    """Encoder model: counts = round(direction * q * cpr / 2 pi); q_out from the counts, plus noise."""
+def measure(x, n, counts_per_rev, direction, quantise, noise, row, q_out, counts_out):
+    """Encoder model: counts = round(direction * q * cpr / 2 pi); q_out from the counts, plus the
+    noise of this cycle (noise[row], the last row past the end)."""
+    r = min(row, noise.shape[0] - 1)
     for i in range(n):
         scale = counts_per_rev[i] / (2.0 * np.pi)
         c = np.rint(direction[i] * x[i] * scale)
         counts_out[i] = np.int64(c)
         q = direction[i] * c / scale if quantise else x[i]
-        q_out[i] = q + noise_row[i]
+        q_out[i] = q + noise[r, i]

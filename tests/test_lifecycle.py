@@ -181,3 +181,33 @@ def test_hardware_paced_loop_follows_the_backend_clock(tmp_path):
     assert timing.cycles == 300
     assert wall >= 0.295  # the read blocked on the board clock: ~1 ms per cycle
     assert sim.t == pytest.approx(0.299, abs=0.2)  # the plant followed that clock
+
+
+def test_measurement_noise_is_seeded_and_quantisation_applies(tmp_path):
+    from sim_backend import SimBackend
+
+    s, _, _, _ = session(tmp_path)
+
+    def readings(seed, noise):
+        plant = s.exp.plant.model_copy(update={"noise_std_rad": noise, "seed": seed})
+        sim = SimBackend(s.robot, plant, 1e-3)
+        sim.open()
+        sim.set_state(s.ref.q[0], np.zeros(6))
+        sim.start_trial(0, 50)
+        sim.enable()
+        out = []
+        for _ in range(50):
+            q = np.zeros(6)
+            sim.read_encoders(q)
+            out.append(q)
+            sim.write_torques(s.robot.gravity(q))
+        sim.close()
+        return np.array(out)
+
+    a, b, c = readings(1, 1e-4), readings(1, 1e-4), readings(2, 1e-4)
+    assert np.array_equal(a, b) and not np.array_equal(a, c)  # the same seed, the same trial
+    clean = readings(1, 0.0)
+    step = 2 * np.pi / s.robot.counts_per_rev
+    counts = clean / (s.robot.encoder_direction * step)
+    assert np.allclose(counts, np.rint(counts), atol=1e-6)  # on the encoder grid
+    assert 3e-5 < np.std(a - clean) < 3e-4
