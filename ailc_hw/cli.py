@@ -219,6 +219,10 @@ def cmd_run(args, out) -> int:
     from .hal import ReadonlyBackend
 
     pacing = args.pacing or "none"
+    if args.backend == "can" and args.bridge != "sim" and exp.reset.mode != "move":
+        raise ConfigError(f"reset.mode = {exp.reset.mode}: a real arm cannot be placed by software; "
+                          "use --reset move (and reset.delta_q >= |q_d'(0)|, e.g. --set "
+                          "reset.delta_q=0.5)")
     out_dir = args.out or Path("runs") / time.strftime("%Y%m%d-%H%M%S")
     out_dir.mkdir(parents=True, exist_ok=True)
     # paced sim runs simulate on the wall clock: a late cycle then costs what it would on the arm

@@ -320,3 +320,13 @@ def test_calibrate_command_and_a_missing_bridge(tmp_path, capsys):
                  "--calibration", str(cal)])
     assert code == 6
     assert "no heartbeat from bridge node 1" in capsys.readouterr().err
+
+
+def test_real_bridge_needs_the_return_move(tmp_path, capsys):
+    from ailc_hw.cli import main
+
+    code = main(["run", "--backend", "can", "--can-interface", "virtual", "--can-channel", "x",
+                 "--out", str(tmp_path / "r")])
+    assert code == 2
+    assert "use --reset move" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()  # refused before anything was opened
