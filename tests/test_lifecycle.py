@@ -211,3 +211,23 @@ def test_measurement_noise_is_seeded_and_quantisation_applies(tmp_path):
     counts = clean / (s.robot.encoder_direction * step)
     assert np.allclose(counts, np.rint(counts), atol=1e-6)  # on the encoder grid
     assert 3e-5 < np.std(a - clean) < 3e-4
+
+
+def test_fault_state_holds_zero_torque_until_cleared(tmp_path):
+    _, _, sim, _ = session(tmp_path)
+    sim.open()
+    sim.enable()
+    sim.write_torques(np.ones(6))
+    sim.fault("amplifier over-current")
+    assert sim.state is HALState.FAULT and np.all(sim.last_received == 0.0)
+    with pytest.raises(HALError):
+        sim.write_torques(np.ones(6))
+    with pytest.raises(HALError):
+        sim.enable()  # only disable/close, or clearing the fault, leave FAULT
+    sim.disable()
+    assert sim.state is HALState.FAULT
+    sim.clear_fault()
+    assert sim.state is HALState.OPEN
+    sim.enable()
+    sim.close()
+    assert sim.state is HALState.CLOSED and np.all(sim.last_received == 0.0)

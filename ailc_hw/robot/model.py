@@ -181,9 +181,13 @@ class Robot:
         return 0.5 * float(qd @ self.mass_matrix(q) @ qd)
 
     # --- units -------------------------------------------------------------------------------------
+    @property
+    def rad_per_count(self) -> np.ndarray:
+        """Joint radians per encoder count, signed by the encoder direction."""
+        return self.encoder_direction * (2.0 * np.pi / self.counts_per_rev)
+
     def counts_to_rad(self, counts, zero_offset_counts=0) -> np.ndarray:
-        c = np.asarray(counts, np.int64) - zero_offset_counts
-        return self.encoder_direction * c * (2.0 * np.pi / self.counts_per_rev)
+        return (np.asarray(counts, np.int64) - zero_offset_counts) * self.rad_per_count
 
     def rad_to_counts(self, q, zero_offset_counts=0) -> np.ndarray:
         c = np.rint(np.asarray(q) * self.counts_per_rev / (2.0 * np.pi)) * self.encoder_direction

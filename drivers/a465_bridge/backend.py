@@ -77,7 +77,7 @@ class CanBridgeBackend(Backend):
         self.calibration: Calibration | None = None
         self._calibration_error: str | None = "the bridge was never opened"
         self._offset = np.zeros(6, np.int64)
-        self._scale = robot.encoder_direction * 2.0 * np.pi / robot.counts_per_rev
+        self._scale = robot.rad_per_count
         self._cmd_a = can.Message(arbitration_id=self.ids.cmd_a, data=bytearray(8),
                                   is_extended_id=False)
         self._cmd_b = can.Message(arbitration_id=self.ids.cmd_b, data=bytearray(8),
