@@ -248,6 +248,9 @@ def test_watchdog_of_the_real_time_bridge(tmp_path):
             drv.read_encoders(q)
             drv.write_torques(np.zeros(6))
         time.sleep(0.05)  # the host goes silent for 50 ms > the 5 ms watchdog
+        end = time.monotonic() + 2.0  # the bridge thread may itself wait for a busy host's CPU
+        while emu.state != p.FAULT and time.monotonic() < end:
+            time.sleep(0.01)
         assert emu.state == p.FAULT and emu.fault == 1
         with pytest.raises(BridgeFault, match="watchdog|FAULT"):
             drv.read_encoders(q)

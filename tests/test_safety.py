@@ -124,7 +124,10 @@ def test_deadline_policy_aborts_trial(tmp_path):
     overrides = {"plant.faults": [fault("slow_cycle", trial=0, cycle=100, value=4.5)],
                  "safety.max_consecutive_misses": 3}
     summary, cause = trip_case(tmp_path, 9, overrides, finished=0, pacing="realtime", duration=0.3)
-    assert cause["value"] >= 3 and cause["cycle"] <= 100
+    # the slow write is exchange 100; a host stall before it skips slots and shifts it later by
+    # as many, each one a miss on top of the >= 3 of the slow cycle itself
+    assert cause["value"] >= 3
+    assert 100 <= cause["cycle"] <= 100 + (cause["value"] - 3)
 
 
 def test_continue_after_trip_runs_the_next_trial(tmp_path):
