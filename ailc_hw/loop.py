@@ -15,10 +15,11 @@ policy). The cycle function gets the slot index i, so the trajectory follows the
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import numpy as np
+
+from .clock import HOST_CLOCK
 
 PACINGS = ("realtime", "none", "hardware")
 
@@ -88,21 +89,22 @@ class DeadlinePolicy:
 
 def run_cycles(backend, cycle, slots: int, period_s: float, pacing: str, timing: TrialTiming,
                q: np.ndarray, tau: np.ndarray, spin_us: float = 200.0, stop=None,
-               policy: DeadlinePolicy = DeadlinePolicy(), stamp=None) -> int:
+               policy: DeadlinePolicy = DeadlinePolicy(), stamp=None, clock=HOST_CLOCK) -> int:
     """Run slots 0..slots-1: t = read_encoders(q) -> cycle(i, t, q, tau) -> write_torques(tau).
 
     cycle fills tau and returns 0 to go on, or a trip code: the supervisor has zeroed tau, the loop
     writes that zero and ends. A read timeout and the deadline policy end the trial the same way
     (zero written, code returned). ``stop`` is a one-element array a signal handler sets non-zero;
     ``stamp`` (2 floats) receives each cycle's start and lateness [ns] before the cycle runs.
+    ``clock`` gives now_ns() and sleep(s): the host's (ailc_hw.clock), or a simulated one in tests.
     Returns the code; timing.last_slot is the slot of the last cycle run."""
     from .hal import HALError, HALTimeout
     from .safety import TRIP_BACKEND, TRIP_READ_TIMEOUT, TRIP_TIMING
 
     if pacing not in PACINGS:
         raise ValueError(f"pacing must be one of {PACINGS}")
-    clock = time.perf_counter_ns
-    sleep = time.sleep
+    sleep = clock.sleep
+    clock = clock.now_ns
     period = int(round(period_s * 1e9))
     spin = int(spin_us * 1e3)
     paced = pacing == "realtime"

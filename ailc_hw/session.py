@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from . import learning
+from .clock import HOST_CLOCK
 from .config.experiment import ExperimentConfig, TrialSet
 from .estimators import dirty_derivative_offline, smoother_derivative
 from .loop import DeadlinePolicy, TrialTiming, run_cycles
@@ -89,11 +90,12 @@ class Session:
     def __init__(self, exp: ExperimentConfig, robot: Robot, backend, ref: JointReference,
                  units: ControllerUnits, theta_star: float, out_dir: Path, pacing: str = "none",
                  report=None, extra_summary: dict | None = None, harden_realtime: bool = False,
-                 telemetry=None):
+                 telemetry=None, clock=HOST_CLOCK):
         self.exp, self.robot, self.backend, self.ref, self.units = exp, robot, backend, ref, units
         self.theta_star = float(theta_star)
         self.out_dir = Path(out_dir)
         self.pacing = pacing
+        self.clock = clock  # the loop's time: the host's, or a simulated host in tests
         self.report = report or (lambda kind, **kw: None)
         self.dt = 1.0 / exp.rate_hz
         self.sets: list[SetResult] = []
@@ -165,7 +167,8 @@ class Session:
         move_timing = TrialTiming.allocate(slots)
         self.supervisor.arm(self.backend.last_command)
         code = run_cycles(self.backend, self.move.cycle, slots, self.dt, self.pacing, move_timing,
-                          q, tau, self.exp.realtime.spin_us, self.stop, self.policy)
+                          q, tau, self.exp.realtime.spin_us, self.stop, self.policy,
+                          clock=self.clock)
         self._check_stop()
         if code == SETTLED:
             log.info("trial k=%d: return move %.2f s, settled after %d cycles, peak speed %s rad/s",
@@ -267,7 +270,7 @@ class Session:
                     wall = time.perf_counter()
                     code = run_cycles(self.backend, ctl.cycle, ctl.slots, self.dt, self.pacing,
                                       timing, q, tau, exp.realtime.spin_us, self.stop, self.policy,
-                                      ctl.stamp)
+                                      ctl.stamp, self.clock)
                 finally:
                     self.backend.disable()
             log.info("set %s trial k=%d: started with condition (10) %.3g <= %.3g", tset.name,

@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
+from ailc_hw.clock import HOST_CLOCK
 from ailc_hw.config.experiment import Plant
 from ailc_hw.hal import Backend, HALError, HALState, HALTimeout
 from ailc_hw.robot import Robot
@@ -25,11 +24,13 @@ class SimBackend(Backend):
     the host runs. ``wall``: the plant follows the wall clock while enabled; a read first integrates
     the held torque over every period that has elapsed, so a late or skipped cycle costs what it
     would on the real arm. ``hardware``: ``wall``, and read_encoders blocks until the next tick,
-    like a Quanser board's hardware timer (the loop then runs hardware-paced)."""
+    like a Quanser board's hardware timer (the loop then runs hardware-paced). ``host_clock`` is
+    the wall clock the last two follow and a slow_cycle fault holds (ailc_hw.clock)."""
 
     name = "sim"
 
-    def __init__(self, robot: Robot, plant: Plant, dt: float, clock: str = "virtual"):
+    def __init__(self, robot: Robot, plant: Plant, dt: float, clock: str = "virtual",
+                 host_clock=HOST_CLOCK):
         if clock not in ("virtual", "wall", "hardware"):
             raise ValueError(f"clock must be virtual, wall or hardware, not {clock!r}")
         super().__init__(robot.n)
@@ -70,7 +71,8 @@ class SimBackend(Backend):
         self._noise = np.zeros((1, n))
         self._quantise = bool(plant.encoder_quantisation)
         self._ext = np.zeros(n)
-        self.faults = FaultSchedule(plant.faults)
+        self._now_ns = host_clock.now_ns
+        self.faults = FaultSchedule(plant.faults, host_clock)
 
     # --- simulation-only controls ---------------------------------------------------------------
     def set_state(self, q, qd) -> None:
@@ -110,7 +112,7 @@ class SimBackend(Backend):
 
     def _enable(self) -> None:
         self.enabled_amplifiers = True
-        self._t_enable_ns = time.perf_counter_ns()
+        self._t_enable_ns = self._now_ns()
         self._steps = 0
         self.commands_since_enable = 0
         self._held[:] = 0.0
@@ -120,12 +122,12 @@ class SimBackend(Backend):
             return
         if self.hardware_paced:  # block until the next tick of the "board clock"
             tick = self._t_enable_ns + (self._steps + 1) * self._period_ns
-            while time.perf_counter_ns() < tick:
+            while self._now_ns() < tick:
                 pass
         if self.commands_since_enable == 0:
             return  # nothing applied yet: sample where the arm is
         # every command is applied for at least one period, and for as many as have elapsed
-        target = max(self._steps + 1, (time.perf_counter_ns() - self._t_enable_ns) // self._period_ns)
+        target = max(self._steps + 1, (self._now_ns() - self._t_enable_ns) // self._period_ns)
         while self._steps < target:
             self._integrate(self._held)
             self._steps += 1
@@ -153,7 +155,7 @@ class SimBackend(Backend):
             self.faults.on_write(self.cycle, self._ext)
         if self._wall:  # applied from now until the next read integrates it
             if self.commands_since_enable == 0:  # the wall clock starts with the first command
-                self._t_enable_ns = time.perf_counter_ns()
+                self._t_enable_ns = self._now_ns()
             for j in range(self.n_joints):
                 if not np.isfinite(tau[j]):
                     raise HALError("non-finite torque command refused")

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
+
+from ailc_hw.clock import HOST_CLOCK
 
 KINDS = ("slow_cycle", "read_timeout", "nan_encoder", "stuck_encoder", "saturation_storm",
          "encoder_jump")
@@ -29,8 +29,9 @@ def parse_inject(spec: str) -> dict:
 class FaultSchedule:
     """Which faults are active at (trial, cycle); evaluated before the cycle, outside the kernels."""
 
-    def __init__(self, faults):
+    def __init__(self, faults, clock=HOST_CLOCK):
         self.faults = list(faults)
+        self.clock = clock  # a slow cycle holds this clock's CPU
         self.trial = None  # faults hit trials only (not the reset move between them)
         self.frozen = {}
         self.counts = {k: 0 for k in KINDS}
@@ -70,9 +71,7 @@ class FaultSchedule:
         for f in self.active(cycle):
             if f.kind == "slow_cycle":
                 self.counts[f.kind] += 1
-                end = time.perf_counter() + f.value * 1e-3
-                while time.perf_counter() < end:
-                    pass
+                self.clock.busy_wait(f.value * 1e-3)
             elif f.kind == "saturation_storm":
                 self.counts[f.kind] += 1
                 disturbance[f.joint - 1] += f.value

@@ -42,7 +42,11 @@ class RecordingBackend:
 
 
 def session(tmp_path, overrides=None, robot_edit=None, tau_f=0.0, pacing="none", wrap=None,
-            duration=1.0, iterations=2, clock="virtual"):
+            duration=1.0, iterations=2, clock="virtual", host_clock=None):
+    """host_clock: a simulated host (ailc_hw.clock) for the loop and the wall-clock plant."""
+    from ailc_hw.clock import HOST_CLOCK
+
+    host_clock = host_clock or HOST_CLOCK
     robot_file = CONFIGS / "a465.yaml"
     if robot_edit:
         data = copy.deepcopy(ROBOT)
@@ -52,10 +56,10 @@ def session(tmp_path, overrides=None, robot_edit=None, tau_f=0.0, pacing="none",
     base = {"trial_duration_s": duration, "iterations": iterations, "robot": str(robot_file)}
     exp, robot = load_experiment(CONFIGS / "paper.yaml", {**base, **(overrides or {})})
     ref = generate(robot, exp.reference, 1.0 / exp.rate_hz, exp.trial_duration_s)
-    sim = SimBackend(robot, exp.plant, 1.0 / exp.rate_hz, clock=clock)
+    sim = SimBackend(robot, exp.plant, 1.0 / exp.rate_hz, clock=clock, host_clock=host_clock)
     backend = wrap(sim) if wrap else sim
     s = Session(exp, robot, backend, ref, controller_units(robot, exp.units), theta_star=9.5,
-                out_dir=Path(tmp_path) / "run", pacing=pacing)
+                out_dir=Path(tmp_path) / "run", pacing=pacing, clock=host_clock)
     return s, backend, sim, [exp.sets[0].model_copy(update={"tau_f_s": tau_f})]
 
 

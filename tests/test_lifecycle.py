@@ -98,10 +98,11 @@ def test_return_move_reaches_delta_q_within_speed_limit(tmp_path):
     assert "settled after" in log and "condition (10)" in log
 
 
-def test_injected_slow_cycle_is_counted_exactly_and_skipped(tmp_path):
-    """A 3.5 ms write in cycle 100 of a paced 1 kHz loop skips the next 3 slots: counted, never run,
-    and the loop continues on the original grid without a burst of catch-up cycles."""
-    s, _, sim, _ = session(tmp_path, {"plant.faults": [fault("slow_cycle", cycle=100, value=3.5)]})
+def _paced_run(tmp_path, faults, host_clock=None):
+    from ailc_hw.clock import HOST_CLOCK
+
+    host_clock = host_clock or HOST_CLOCK
+    s, _, sim, _ = session(tmp_path, {"plant.faults": faults}, clock="wall", host_clock=host_clock)
     sim.open()
     sim.warm_up()  # compiled code loaded before the paced loop
     sim.set_state(s.ref.q[0], s.ref.qd[0])
@@ -109,17 +110,36 @@ def test_injected_slow_cycle_is_counted_exactly_and_skipped(tmp_path):
     sim.enable()
     timing = TrialTiming.allocate(400)
     q, tau = np.zeros(6), np.zeros(6)
-    run_cycles(sim, lambda i, t, q, tau: 0, 400, 1e-3, "realtime", timing, q, tau)
+    run_cycles(sim, lambda i, t, q, tau: 0, 400, 1e-3, "realtime", timing, q, tau,
+               clock=host_clock)
     sim.close()
-    # the fault hits the 101st cycle (write 100); on a quiet host that is slot 100
-    slow = np.flatnonzero(timing.ran)[100]
+    return timing
+
+
+def test_injected_slow_cycle_is_counted_exactly_and_skipped(tmp_path):
+    """A 3.5 ms write in cycle 100 of a paced 1 kHz loop skips the next 3 slots: counted, never run,
+    and the loop continues on the original grid without a burst of catch-up cycles. On a simulated
+    host (ailc_hw.clock), so that nothing but the injected fault is late."""
+    from ailc_hw.clock import SimulatedHostClock
+
+    timing = _paced_run(tmp_path, [fault("slow_cycle", cycle=100, value=3.5)], SimulatedHostClock())
+    assert np.flatnonzero(~timing.ran).tolist() == [101, 102, 103]
+    assert timing.misses == 3 and timing.cycles == 397
+    assert timing.lateness_ns[timing.ran].max() < 20_000  # every cycle that ran was on its deadline
+    starts = timing.start_ns[timing.ran]
+    assert np.diff(starts).min() >= 1_000_000 - 20_000  # no catch-up burst after the overrun
+
+
+def test_paced_loop_on_the_host_clock_keeps_its_phase(tmp_path):
+    """The same on this host, whatever it stalls: every slot either ran or was counted a miss, the
+    cycles stay on the grid and never burst to catch up."""
+    timing = _paced_run(tmp_path, [fault("slow_cycle", cycle=100, value=3.5)])
+    slow = np.flatnonzero(timing.ran)[100]  # the 101st cycle (write 100); slot 100 on a quiet host
     assert not timing.ran[slow + 1:slow + 4].any()
     assert timing.misses == int((~timing.ran).sum())  # every skipped slot counted, nothing else
     assert timing.cycles + timing.misses == 400
+    assert np.median(timing.lateness_ns[timing.ran]) < 200_000  # on the grid: phase kept
     starts = timing.start_ns[timing.ran]
-    slots = np.flatnonzero(timing.ran)
-    phase = (starts - starts[0]) - (slots - slots[0]) * 1_000_000
-    assert np.median(np.abs(phase)) < 200_000  # on the grid of the first cycle: phase kept
     # no catch-up burst: never more cycles in a 5 ms window than the 5 slots (+1) it holds
     in_window = np.searchsorted(starts, starts + 5_000_000) - np.arange(starts.size)
     assert in_window.max() <= 6
@@ -180,7 +200,8 @@ def test_hardware_paced_loop_follows_the_backend_clock(tmp_path):
     sim.close()
     assert timing.cycles == 300
     assert wall >= 0.295  # the read blocked on the board clock: ~1 ms per cycle
-    assert sim.t == pytest.approx(0.299, abs=0.2)  # the plant followed that clock
+    # the plant followed that clock: one period per tick (a stalled host costs ticks), never ahead
+    assert 0.299 - 1e-9 <= sim.t <= wall + 1e-3
 
 
 def test_measurement_noise_is_seeded_and_quantisation_applies(tmp_path):

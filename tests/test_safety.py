@@ -16,6 +16,7 @@ from ailc_hw.hal import HALState
 from ailc_hw.persist import load_learned
 from ailc_hw.safety import REASONS
 
+from ailc_hw.clock import SimulatedHostClock
 from helpers import CONFIGS, RecordingBackend, fault, session
 
 
@@ -121,13 +122,32 @@ def test_trip_settle_timeout(tmp_path):
 
 
 def test_deadline_policy_aborts_trial(tmp_path):
+    # a simulated host (ailc_hw.clock): no stall of the CI machine can move the trip
     overrides = {"plant.faults": [fault("slow_cycle", trial=0, cycle=100, value=4.5)],
                  "safety.max_consecutive_misses": 3}
-    summary, cause = trip_case(tmp_path, 9, overrides, finished=0, pacing="realtime", duration=0.3)
-    # the slow write is exchange 100; a host stall before it skips slots and shifts it later by
-    # as many, each one a miss on top of the >= 3 of the slow cycle itself
-    assert cause["value"] >= 3
-    assert 100 <= cause["cycle"] <= 100 + (cause["value"] - 3)
+    summary, cause = trip_case(tmp_path, 9, overrides, finished=0, pacing="realtime", duration=0.3,
+                               clock="wall", host_clock=SimulatedHostClock())
+    # the 4.5 ms write of cycle 100 overruns the deadlines of slots 101..104: 4 misses in a row
+    assert cause["value"] == 4 and cause["cycle"] == 100 and cause["phase"] == "trial"
+
+
+def test_deadline_policy_miss_ratio_on_host_stalls(tmp_path):
+    # the host stalls 3.5 ms before every 50th read: 3 slots skipped each time (never 10 in a row),
+    # judged over 0.2 s against 5 %: exchanges 49, 99, 149, 199 run in slots 49, 102, 155, 208;
+    # after 208, 12 misses in 212 slots (5.7 %) abort the trial
+    host = SimulatedHostClock()
+
+    class Stalling(RecordingBackend):
+        def read_encoders(self, q):
+            if self.enables >= 1 and self.inner.cycle % 50 == 49:
+                host.stall(3.5e-3)
+            return self.inner.read_encoders(q)
+
+    overrides = {"safety.max_miss_ratio": 0.05, "safety.miss_ratio_window_s": 0.2,
+                 "safety.max_consecutive_misses": 10}
+    _, cause = trip_case(tmp_path, 9, overrides, finished=0, pacing="realtime", duration=0.5,
+                         wrap=Stalling, clock="wall", host_clock=host)
+    assert (cause["cycle"], cause["value"]) == (208, 12)
 
 
 def test_continue_after_trip_runs_the_next_trial(tmp_path):
