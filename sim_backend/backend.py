@@ -52,6 +52,7 @@ class SimBackend(Backend):
         self.W = np.zeros(pl.work_size(n))
         self.x = np.zeros(2 * n)
         self.t = 0.0
+        self.periods = 0  # periods integrated since construction: t = periods * dt, exactly
         self.cycle = 0
         self.clamp_count = 0
         self.commands_received = 0
@@ -138,7 +139,8 @@ class SimBackend(Backend):
         if clamped < 0:
             raise HALError("non-finite torque command refused")
         self.clamp_count += clamped
-        self.t += self.dt
+        self.periods += 1
+        self.t = self.periods * self.dt  # no drift from summing dt (and short log numbers)
 
     def _read(self, q_out: np.ndarray) -> float:
         if self._wall:

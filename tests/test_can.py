@@ -240,6 +240,10 @@ def test_watchdog_of_the_real_time_bridge(tmp_path):
     # a thread answers: give it time on a busy 2-core host (the watchdog is what is under test)
     exp, robot, drv, emu, sniff = rig(tmp_path, "watchdog", drive="thread", receive_timeout_us=50000,
                                       max_missed_cycles=50)
+    assert emu.watchdog_s == 0.005  # the spec's 5 ms
+    # a loaded CI host can stall the test thread for >5 ms between two pairs, which trips the real
+    # watchdog before the silence under test: widen it here, keep the logic
+    emu.watchdog_s = 0.25
     try:
         drv.open()
         drv.enable()
@@ -247,7 +251,8 @@ def test_watchdog_of_the_real_time_bridge(tmp_path):
         for _ in range(20):
             drv.read_encoders(q)
             drv.write_torques(np.zeros(6))
-        time.sleep(0.05)  # the host goes silent for 50 ms > the 5 ms watchdog
+        assert emu.state == p.ENABLED
+        time.sleep(0.5)  # the host goes silent for 0.5 s > the 0.25 s watchdog
         end = time.monotonic() + 2.0  # the bridge thread may itself wait for a busy host's CPU
         while emu.state != p.FAULT and time.monotonic() < end:
             time.sleep(0.01)
