@@ -7,16 +7,25 @@ from rich.table import Table
 
 
 class LiveReport:
-    """Session callback: a progress bar over the trials of each set (on a terminal) and one line per
-    finished trial; plain lines when the output is not a terminal; nothing under --quiet. It runs
-    between trials only: the bar advances per trial, never from inside one."""
+    """Session callback: on a terminal, a progress bar over the trials of each set and, when the
+    loop is not paced, a bar inside each trial; one line per finished trial; plain lines when the
+    output is not a terminal; nothing under --quiet.
 
-    def __init__(self, console, quiet: bool = False, trials_per_set: int | None = None):
+    The bar inside a trial reads the cycle count the compiled cycle writes (``cycles_done[3]``)
+    from a thread that wakes 5 times a second. On a paced loop (a real arm) there is none: that
+    thread would take the GIL from the cycle for the ~1 ms a render costs."""
+
+    def __init__(self, console, quiet: bool = False, trials_per_set: int | None = None,
+                 poll_s: float = 0.2):
         self.console = console
         self.quiet = quiet
         self.trials_per_set = trials_per_set
+        self.poll_s = poll_s
         self.progress = None
         self.task = None
+        self.trial_task = None
+        self._poller = None
+        self._stop_poll = None
 
     def _bar(self, name: str) -> None:
         from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
@@ -24,14 +33,41 @@ class LiveReport:
         self.close()
         if not self.console.is_terminal or not self.trials_per_set:
             return
-        self.progress = Progress(TextColumn("set {task.description}"), BarColumn(),
+        self.progress = Progress(TextColumn("{task.description}"), BarColumn(),
                                  MofNCompleteColumn(), TimeElapsedColumn(), console=self.console,
                                  transient=True, auto_refresh=False)
         self.progress.start()
-        self.task = self.progress.add_task(name, total=self.trials_per_set)
+        self.task = self.progress.add_task(f"set {name}", total=self.trials_per_set)
         self.progress.refresh()
 
+    def _trial_bar(self, k: int, slots: int, cycles_done) -> None:
+        import threading
+
+        if self.progress is None or cycles_done is None:
+            return
+        progress = self.progress
+        if self.trial_task is None:
+            self.trial_task = progress.add_task(f"trial k={k}", total=slots)
+        progress.reset(self.trial_task, total=slots, description=f"trial k={k}")
+        stop = self._stop_poll = threading.Event()
+
+        def poll():
+            while not stop.wait(self.poll_s):
+                progress.update(self.trial_task, completed=int(cycles_done[3]))
+                progress.refresh()
+
+        self._poller = threading.Thread(target=poll, name="ailc-hw-progress", daemon=True)
+        self._poller.start()
+
+    def _end_trial_bar(self) -> None:
+        if self._poller is not None:
+            self._stop_poll.set()
+            self._poller.join()
+            self._poller = None
+
     def close(self) -> None:
+        self._end_trial_bar()
+        self.trial_task = None
         if self.progress is not None:
             self.progress.stop()
             self.progress = None
@@ -43,10 +79,14 @@ class LiveReport:
             self.console.print(f"set {kw['set']}: tau_b = {kw['tau_b']:g} s, tau_f = {kw['tau_f']:g} s")
             self._bar(kw["set"])
             return
+        if kind == "trial":
+            self._trial_bar(kw["k"], kw["slots"], kw["cycles_done"])
+            return
+        self._end_trial_bar()
         if kind in ("iteration", "trip") and self.progress is not None:
             self.progress.advance(self.task)
             self.progress.refresh()
-        elif kind == "trip":
+        if kind == "trip":
             self.console.print(f"  k={kw['k']:>3}  [red]{kw['trip']}[/]")
         elif kind == "iteration":
             r = kw["record"]

@@ -244,6 +244,10 @@ class Session:
             if self.telemetry is not None:
                 ctl.stamp[2] = self.telemetry.begin_trial(trial_file, self._trial_metadata(tset, k),
                                                           self._robot_yaml, ctl.slots)
+            # a bar inside the trial only when nothing is paced: its render thread takes the GIL
+            ctl.stamp[3] = 0.0
+            self.report("trial", set=tset.name, k=k, slots=ctl.slots,
+                        cycles_done=ctl.stamp if self.pacing == "none" else None)
             # from enable to the first cycle nothing may pause (a bridge's watchdog is ~5 ms):
             # the collector is frozen first, and only the trial's own arming happens in between
             with gc_frozen(exp.realtime.freeze_gc):

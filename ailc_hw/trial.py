@@ -38,6 +38,7 @@ def control_cycle(i, t, q, q_d, qd_d, pos_scale, torque_scale, filt, fa, fc, rho
     for j in range(n):
         u[j] = tau_out[j]  # log what is written (clamped, or zero after a trip)
     push_row(ring, ring_header, i, t, stamp, theta[i], q, q_d[i], qbar, nu, u)
+    stamp[3] = i + 1  # cycles done, for the progress bar (read by another thread)
     return code
 
 
@@ -65,7 +66,8 @@ class TrialController:
         self._ps = np.ascontiguousarray(units.position_scale, float)
         self._ts = np.ascontiguousarray(units.torque_scale, float)
         self.sup = supervisor
-        self.stamp = np.zeros(3)  # cycle start, lateness [ns] (by the loop), trial number
+        # cycle start, lateness [ns] (by the loop), trial number, cycles done (by the cycle)
+        self.stamp = np.zeros(4)
         self.attach_ring(None)
 
     def attach_ring(self, ring) -> None:
@@ -82,6 +84,7 @@ class TrialController:
         for a in (self.q_log, self.qbar_log, self.nu_log, self.tau_log):
             a[:] = 0.0
         self.filt[:] = 0.0
+        self.stamp[3] = 0.0
         self.sup.arm(last_command)
 
     def warm_up(self) -> None:

@@ -169,3 +169,59 @@ def test_sigkill_mid_trial_leaves_a_recoverable_file_losing_at_most_a_second(tmp
     lost_s = (slots_run - js["slot"][-1]) / 1000.0
     assert lost_s <= 1.3, f"lost {lost_s:.2f} s of samples"
     assert main(["replay", str(out)]) == 0
+
+
+def _progress_run(tmp_path, monkeypatch, pacing, host_clock=None):
+    import io
+
+    from rich.console import Console
+    from rich.progress import Progress
+
+    from ailc_hw.report import LiveReport
+    from helpers import RecordingBackend, session
+
+    updates = []
+    real_update = Progress.update
+
+    def spy(self, task_id, **kw):
+        if "completed" in kw:
+            updates.append((self.tasks[task_id].description, kw["completed"]))
+        return real_update(self, task_id, **kw)
+
+    monkeypatch.setattr(Progress, "update", spy)
+
+    class Slow(RecordingBackend):  # ~0.3 ms a cycle, so that the bar is seen moving
+        def read_encoders(self, q):
+            time.sleep(3e-4)
+            return self.inner.read_encoders(q)
+
+    s, _, _, sets = session(tmp_path, pacing=pacing, wrap=None if host_clock else Slow,
+                            duration=1.0, iterations=2, host_clock=host_clock)
+    text = io.StringIO()
+    s.report = LiveReport(Console(file=text, force_terminal=True, width=120), trials_per_set=2,
+                          poll_s=0.02)
+    try:
+        s.run(sets)
+    finally:
+        s.report.close()
+    from rich.text import Text
+
+    return updates, Text.from_ansi(text.getvalue()).plain
+
+
+def test_progress_bar_moves_inside_an_unpaced_trial(tmp_path, monkeypatch):
+    updates, text = _progress_run(tmp_path, monkeypatch, "none")
+    for k in (0, 1):
+        seen = [c for d, c in updates if d == f"trial k={k}"]
+        assert any(0 < c < 1001 for c in seen), seen  # read from the running cycle
+        assert seen == sorted(seen) and max(seen) <= 1001  # 1 s at 1 kHz: slots 0..1000
+    assert "k=  0  e_sum=" in text and "k=  1  e_sum=" in text  # the live line, on a terminal too
+
+
+def test_no_render_thread_inside_a_paced_trial(tmp_path, monkeypatch):
+    from ailc_hw.clock import SimulatedHostClock
+
+    # a simulated host: paced, yet no stall of this machine can trip the deadline policy
+    updates, text = _progress_run(tmp_path, monkeypatch, "realtime", SimulatedHostClock())
+    assert not [d for d, _ in updates if d.startswith("trial")]
+    assert "k=  1  e_sum=" in text
