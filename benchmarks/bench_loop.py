@@ -2,6 +2,10 @@
 cycle (estimator + controller (3) + supervisor): lateness p50 / p99 / p99.9 / max, miss ratio, and
 the cycle's compute time, for each scheduling mode, measured in one run.
 
+The last row is the host's own floor: a ten-line spin loop on the same 1 kHz grid, with no
+ailc_hw code, no plant and no cycle, counting misses the same way. Where it misses, no user-space
+policy of the loop can do better; compare the rows as ratios measured in one run.
+
 Run: python benchmarks/bench_loop.py [--seconds 60]"""
 
 from __future__ import annotations
@@ -74,6 +78,27 @@ def measure(seconds: float, spin_us: float, fifo: int):
     return sched, msgs, lat, comp, misses, slots, trips
 
 
+def host_floor(seconds: float):
+    """Spin to each deadline of a 1 kHz grid and do nothing: lateness and skipped slots."""
+    import time
+
+    period, slots = 1_000_000, int(seconds * 1000)
+    lat = np.zeros(slots)
+    t0 = time.perf_counter_ns() + period
+    i = misses = ran = 0
+    while i < slots:
+        deadline = t0 + i * period
+        while (now := time.perf_counter_ns()) < deadline:
+            pass
+        lat[ran] = (now - deadline) / 1e3
+        ran += 1
+        late = time.perf_counter_ns() - (deadline + period)
+        skipped = int(late // period + 1) if late > 0 else 0
+        misses += skipped
+        i += 1 + skipped
+    return lat[:ran], misses, slots
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=float, default=60.0, help="paced seconds per mode")
@@ -94,6 +119,10 @@ def main() -> None:
         print(f"{name:<38} {p[0]:8.1f} {p[1]:8.1f} {p[2]:8.1f} {lat.max():9.0f} "
               f"{misses / max(slots, 1):10.4%} {cp[0]:10.2f} {cp[1]:10.2f}  {len(trips)} "
               f"{sorted(set(trips)) if trips else ''}")
+    lat, misses, slots = host_floor(args.seconds)
+    p = np.percentile(lat, [50, 99, 99.9])
+    print(f"{'host floor: bare spin, nothing in it':<38} {p[0]:8.1f} {p[1]:8.1f} {p[2]:8.1f} "
+          f"{lat.max():9.0f} {misses / slots:10.4%}")
 
 
 if __name__ == "__main__":
