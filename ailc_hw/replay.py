@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .measures import e_sum
 from .telemetry.mcap_log import read_trial, trial_files
 
 
@@ -16,7 +17,7 @@ def e_sum_from_log(js: dict) -> float:
     """The paper's e_sum = sup_t sum_i |qtilde_i(t)| from the logged q_d and q."""
     if js["count"] == 0:
         return float("nan")
-    return float(np.max(np.sum(np.abs(js["q_d"] - js["q"]), axis=1)))
+    return e_sum(js["q_d"] - js["q"])
 
 
 def load_run(path: Path) -> list[dict]:

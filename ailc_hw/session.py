@@ -27,6 +27,7 @@ from .clock import HOST_CLOCK
 from .config.experiment import ExperimentConfig, TrialSet
 from .estimators import dirty_derivative_offline, smoother_derivative
 from .loop import DeadlinePolicy, TrialTiming, run_cycles
+from .measures import e_sum, reset_condition
 from .persist import atomic_write_json, save_theta
 from .provenance import git_revision, version
 from .telemetry.trial_log import end_of_trial_payload
@@ -56,16 +57,6 @@ class Interrupted(Exception):
     def __init__(self, signum: int):
         self.signum = signum
         super().__init__(f"interrupted by {signal.Signals(signum).name}")
-
-
-def e_sum(q_tilde: np.ndarray) -> float:
-    """The paper's convergence measure: e_sum_k = sup_t sum_i |qtilde_k^i(t)| (Section 4)."""
-    return float(np.max(np.sum(np.abs(q_tilde), axis=1)))
-
-
-def reset_condition(q_tilde0: np.ndarray, q_tilde_dot0: np.ndarray) -> float:
-    """Left side of (10): max(|qtilde(0)|, |qtilde'(0)|); a trial may start if <= delta_q."""
-    return max(float(np.linalg.norm(q_tilde0)), float(np.linalg.norm(q_tilde_dot0)))
 
 
 @dataclass
@@ -215,6 +206,63 @@ class Session:
             return dirty_derivative_offline(qbar, lcfg.rho_w, self.dt, output_zero_start=True)
         return smoother_derivative(qbar, self.dt, lcfg.smoother_window_s)
 
+    # --- one trial ----------------------------------------------------------------------------------
+    def _run_trial(self, name: str, k: int, ctl: TrialController, theta: np.ndarray, q: np.ndarray,
+                   tau: np.ndarray, timing: TrialTiming) -> tuple[int, dict]:
+        """Bring the arm to the start (move or place), check (10), enable and run the trial's
+        cycles; the backend is disabled on every way out. Returns the loop's code and statistics."""
+        exp = self.exp
+        # from enable to the first cycle nothing may pause (a bridge's watchdog is ~5 ms):
+        # the collector is frozen first, and only the trial's own arming happens in between
+        with gc_frozen(exp.realtime.freeze_gc):
+            try:
+                if exp.reset.mode == "move":
+                    self.backend.enable()
+                    qd0 = self._return_move(k, q, tau, timing)
+                else:
+                    qd0 = self._place(k, q)
+                lhs = reset_condition(self.ref.q[0] - q, self.ref.qd[0] - qd0)
+                if lhs > exp.reset.delta_q:
+                    raise ResetConditionError(
+                        f"trial k={k} refused: condition (10) max(|qtilde(0)|, |qtilde'(0)|) = "
+                        f"{lhs:.4g} > delta_q = {exp.reset.delta_q} (reset.delta_q); bring the "
+                        "arm closer to q_d(0) or relax reset.delta_q")
+                if hasattr(self.backend, "start_trial"):  # the simulator's noise and faults
+                    self.backend.start_trial(k, ctl.slots)
+                ctl.begin(theta, self.backend.last_command)
+                timing.reset()
+                if exp.reset.mode != "move":
+                    self.backend.enable()
+                counters_before = self._backend_counters()
+                wall = time.perf_counter()
+                code = run_cycles(self.backend, ctl.cycle, ctl.slots, self.dt, self.pacing,
+                                  timing, q, tau, exp.realtime.spin_us, self.stop, self.policy,
+                                  ctl.stamp, self.clock)
+            finally:
+                self.backend.disable()
+        wall = time.perf_counter() - wall
+        log.info("set %s trial k=%d: started with condition (10) %.3g <= %.3g", name, k, lhs,
+                 exp.reset.delta_q)
+        stats = {"cycles": timing.cycles, "deadline_misses": timing.misses,
+                 "supervisor_clamps": self.supervisor.clamps,
+                 "torque_clamps": int(getattr(self.backend, "clamp_count", 0)),
+                 "wall_s": round(wall, 4), **timing.statistics()}
+        counters = self._backend_counters()
+        if counters:
+            stats["backend_counters"] = {key: counters[key] - counters_before.get(key, 0)
+                                         for key in counters}
+        return code, stats
+
+    def _measure_trial(self, ctl: TrialController, timing: TrialTiming) -> tuple[dict, np.ndarray]:
+        """Between trials: e_sum and the per-joint sups from the recorded trial, and w_k, the
+        off-line estimate of qbar' that the learning laws take."""
+        q_tilde = self.ref.q - fill_skipped(ctl.q_log, timing.ran)
+        q_tilde_dot = smoother_derivative(q_tilde, self.dt, self.exp.learning.smoother_window_s)
+        w = self._estimate_w(fill_skipped(ctl.qbar_log, timing.ran))
+        return {"e_sum": e_sum(q_tilde), "sup_qtilde": np.max(np.abs(q_tilde), axis=0).tolist(),
+                "sup_qtilde_dot": np.max(np.abs(q_tilde_dot), axis=0).tolist(),
+                "sup_w": learning.sup_norm(w)}, w
+
     # --- one set ------------------------------------------------------------------------------------
     def run_set(self, tset: TrialSet) -> SetResult:
         exp = self.exp
@@ -248,47 +296,8 @@ class Session:
             ctl.stamp[3] = 0.0
             self.report("trial", set=tset.name, k=k, slots=ctl.slots,
                         cycles_done=ctl.stamp if self.pacing == "none" else None)
-            # from enable to the first cycle nothing may pause (a bridge's watchdog is ~5 ms):
-            # the collector is frozen first, and only the trial's own arming happens in between
-            with gc_frozen(exp.realtime.freeze_gc):
-                try:
-                    if exp.reset.mode == "move":
-                        self.backend.enable()
-                        qd0 = self._return_move(k, q, tau, timing)
-                    else:
-                        qd0 = self._place(k, q)
-                    lhs = reset_condition(self.ref.q[0] - q, self.ref.qd[0] - qd0)
-                    if lhs > exp.reset.delta_q:
-                        raise ResetConditionError(
-                            f"trial k={k} refused: condition (10) max(|qtilde(0)|, |qtilde'(0)|) = "
-                            f"{lhs:.4g} > delta_q = {exp.reset.delta_q} (reset.delta_q); bring the "
-                            "arm closer to q_d(0) or relax reset.delta_q")
-                    if hasattr(self.backend, "start_trial"):  # the simulator's noise and faults
-                        self.backend.start_trial(k, ctl.slots)
-                    ctl.begin(theta, self.backend.last_command)
-                    timing.reset()
-                    if exp.reset.mode != "move":
-                        self.backend.enable()
-                    log_start = (k, lhs)
-                    counters_before = self._backend_counters()
-                    wall = time.perf_counter()
-                    code = run_cycles(self.backend, ctl.cycle, ctl.slots, self.dt, self.pacing,
-                                      timing, q, tau, exp.realtime.spin_us, self.stop, self.policy,
-                                      ctl.stamp, self.clock)
-                finally:
-                    self.backend.disable()
-            log.info("set %s trial k=%d: started with condition (10) %.3g <= %.3g", tset.name,
-                     log_start[0], log_start[1], exp.reset.delta_q)
-            wall = time.perf_counter() - wall
+            code, stats = self._run_trial(tset.name, k, ctl, theta, q, tau, timing)
             self._check_stop()
-            stats = {"cycles": timing.cycles, "deadline_misses": timing.misses,
-                     "supervisor_clamps": self.supervisor.clamps,
-                     "torque_clamps": int(getattr(self.backend, "clamp_count", 0)),
-                     "wall_s": round(wall, 4), **timing.statistics()}
-            counters = self._backend_counters()
-            if counters:
-                stats["backend_counters"] = {key: counters[key] - counters_before.get(key, 0)
-                                             for key in counters}
             self._end_trial_log(tset, k, law, law != prev_law, theta, w_prev, timing, code,
                                 trial_file)
             prev_law = law
@@ -303,23 +312,14 @@ class Session:
                 if not exp.safety.continue_after_trip:
                     raise TripError(trip)
                 continue  # theta_k stays: nothing is learned from a tripped trial
-            # --- between trials: measure, learn, persist -----------------------------------------
-            q_log = fill_skipped(ctl.q_log, timing.ran)
-            qbar = fill_skipped(ctl.qbar_log, timing.ran)
-            q_tilde = self.ref.q - q_log
-            q_tilde_dot = smoother_derivative(q_tilde, self.dt, lcfg.smoother_window_s)
-            w = self._estimate_w(qbar)
-            w_prev = w
-            sup_w = learning.sup_norm(w)
-            sup_w_history.append(sup_w)
-            record = {"k": k, "e_sum": e_sum(q_tilde),
-                      "sup_qtilde": np.max(np.abs(q_tilde), axis=0).tolist(),
-                      "sup_qtilde_dot": np.max(np.abs(q_tilde_dot), axis=0).tolist(),
-                      "sup_w": sup_w, "law": law, "theta_max": float(theta.max()), **stats}
+            # --- between trials: measure, learn (4)-(9), persist -----------------------------------
+            measured, w_prev = self._measure_trial(ctl, timing)
+            sup_w_history.append(measured["sup_w"])
+            record = {"k": k, **measured, "law": law, "theta_max": float(theta.max()), **stats}
             res.iterations.append(record)
             next_law = learning.choose_law(sup_w_history, lcfg.v0)
             if next_law == learning.L1:
-                theta = learning.l1(theta, w, self.dt, lcfg.gamma, c.sigma, self.theta_star,
+                theta = learning.l1(theta, w_prev, self.dt, lcfg.gamma, c.sigma, self.theta_star,
                                     tset.tau_b_s, tset.tau_f_s)
             else:
                 theta = learning.l2(theta)
@@ -332,7 +332,7 @@ class Session:
                 "theta_file": f"theta_{k + 1:02d}.npy", "theta_star": self.theta_star})
             self.write_summary()
             log.info("set %s trial k=%d: e_sum %.6g, sup|w| %.4g, next law %s", tset.name, k,
-                     record["e_sum"], sup_w, next_law)
+                     record["e_sum"], measured["sup_w"], next_law)
             self.report("iteration", set=tset.name, record=record)
         res.ended = "completed"
         return res
