@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
+from numpy.lib.stride_tricks import as_strided
 
 N_JOINTS = 6
 
@@ -54,15 +55,30 @@ def make_scratch(n: int = N_JOINTS) -> np.ndarray:
 
 
 @njit(cache=True, inline="always")
+def _mat(a, start, rows, cols):
+    """rows x cols C-ordered view of a[start:]. as_strided, not reshape: numba's reshape calls a
+    C helper (~20 ns a view, ~0.6 us a kernel call for the ~15 views here); this builds a struct."""
+    w = a.itemsize
+    return as_strided(a[start:], shape=(rows, cols), strides=(cols * w, w))
+
+
+@njit(cache=True, inline="always")
+def _mat3(a, start, depth, rows, cols):
+    """depth x rows x cols C-ordered view of a[start:] (as _mat)."""
+    w = a.itemsize
+    return as_strided(a[start:], shape=(depth, rows, cols), strides=(rows * cols * w, cols * w, w))
+
+
+@njit(cache=True, inline="always")
 def _unpack(P, n):
     k = 0
-    dh = P[k:k + 5 * n].reshape((n, 5))
+    dh = _mat(P, k, n, 5)
     k += 5 * n
     mass = P[k:k + n]
     k += n
-    com = P[k:k + 3 * n].reshape((n, 3))
+    com = _mat(P, k, n, 3)
     k += 3 * n
-    inertia = P[k:k + 9 * n].reshape((n, 3, 3))
+    inertia = _mat3(P, k, n, 3, 3)
     k += 9 * n
     armature = P[k:k + n]
     k += n
@@ -73,36 +89,36 @@ def _unpack(P, n):
 @njit(cache=True, inline="always")
 def _frames_views(S, n):
     k = 0
-    R = S[k:k + 9 * (n + 1)].reshape((n + 1, 3, 3))
+    R = _mat3(S, k, n + 1, 3, 3)
     k += 9 * (n + 1)
-    o = S[k:k + 3 * (n + 1)].reshape((n + 1, 3))
+    o = _mat(S, k, n + 1, 3)
     return R, o
 
 
 @njit(cache=True, inline="always")
 def _dyn_views(S, n):
     k = 9 * (n + 1) + 3 * (n + 1)
-    c = S[k:k + 3 * n].reshape((n, 3))
+    c = _mat(S, k, n, 3)
     k += 3 * n
-    Iw = S[k:k + 9 * n].reshape((n, 3, 3))
+    Iw = _mat3(S, k, n, 3, 3)
     k += 9 * n
-    w = S[k:k + 3 * (n + 1)].reshape((n + 1, 3))
+    w = _mat(S, k, n + 1, 3)
     k += 3 * (n + 1)
-    wd = S[k:k + 3 * (n + 1)].reshape((n + 1, 3))
+    wd = _mat(S, k, n + 1, 3)
     k += 3 * (n + 1)
-    a = S[k:k + 3 * (n + 1)].reshape((n + 1, 3))
+    a = _mat(S, k, n + 1, 3)
     k += 3 * (n + 1)
-    f = S[k:k + 3 * (n + 1)].reshape((n + 1, 3))
+    f = _mat(S, k, n + 1, 3)
     k += 3 * (n + 1)
-    m = S[k:k + 3 * (n + 1)].reshape((n + 1, 3))
+    m = _mat(S, k, n + 1, 3)
     k += 3 * (n + 1)
-    Jc = S[k:k + 9 * n].reshape((n, 3, 3))
+    Jc = _mat3(S, k, n, 3, 3)
     k += 9 * n
-    hc = S[k:k + 3 * n].reshape((n, 3))
+    hc = _mat(S, k, n, 3)
     k += 3 * n
     mc = S[k:k + n]
     k += n
-    Mat = S[k:k + n * n].reshape((n, n))
+    Mat = _mat(S, k, n, n)
     k += n * n
     bias = S[k:k + n]
     k += n
