@@ -204,12 +204,23 @@ def test_keyboard_interrupt_inside_the_cycle(tmp_path, monkeypatch):
 
 def test_sigint_during_a_run(tmp_path):
     s, _, sim, sets = session(tmp_path, duration=1.0, iterations=400)
-    timer = threading.Timer(1.0, os.kill, (os.getpid(), signal.SIGINT))
-    timer.start()
+    learned = s.out_dir / sets[0].name / "learned.json"
+    done = threading.Event()
+
+    def interrupt_after_first_trial():  # by progress, not by a timer a slow host would outrun
+        while not done.is_set() and not learned.exists():
+            time.sleep(0.005)
+        if not done.is_set():
+            time.sleep(0.05)  # mid-trial, most likely
+            os.kill(os.getpid(), signal.SIGINT)
+
+    killer = threading.Thread(target=interrupt_after_first_trial, daemon=True)
+    killer.start()
     try:
         summary = s.run(sets)
     finally:
-        timer.cancel()
+        done.set()
+        killer.join()
     assert summary["end_cause"] == {"reason": "signal", "signal": "SIGINT"}
     assert 1 <= len(summary["sets"][0]["iterations"]) < 400
     assert_safe_end(s, sim, summary, "interrupted by SIGINT", "some")
