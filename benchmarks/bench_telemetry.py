@@ -1,8 +1,11 @@
 """Issue 6 benchmark: paced 1 kHz trials on the wall-clock sim with telemetry off, with MCAP
 logging, and with MCAP plus the Rerun dashboard (gRPC server on 127.0.0.1 and an .rrd), measured in
-one run: deadline misses and lateness p99 for each, MCAP bytes per trial and the write rate.
+one run: deadline misses and lateness p99 for each, the cycle's own time (read + compute + write:
+what a telemetry that competed for the CPU, the caches or the GIL would slow), MCAP bytes per trial
+and the write rate. The modes are interleaved round by round, so that a host that drifts or stalls
+hits all of them alike; compare them as ratios within one run.
 
-Run: python benchmarks/bench_telemetry.py [--seconds 20] [--rounds 2]"""
+Run: python benchmarks/bench_telemetry.py [--seconds 10] [--rounds 4]"""
 
 from __future__ import annotations
 
@@ -27,8 +30,8 @@ def main() -> None:
     from ailc_hw.cli import main as cli
 
     ap = argparse.ArgumentParser()
-    ap.add_argument("--seconds", type=float, default=20.0, help="length of each paced trial")
-    ap.add_argument("--rounds", type=int, default=2, help="rounds of the three modes, interleaved")
+    ap.add_argument("--seconds", type=float, default=10.0, help="length of each paced trial")
+    ap.add_argument("--rounds", type=int, default=4, help="rounds of the three modes, interleaved")
     args = ap.parse_args()
     print(f"machine: {platform.machine()}, {os.cpu_count()} cpus, Python {platform.python_version()}")
     modes = {"telemetry off": ["--no-log"], "MCAP": [], "MCAP + dashboard": ["--dashboard", "--rrd"]}
@@ -59,15 +62,21 @@ def main() -> None:
                 it = s["sets"][0]["iterations"][0]
                 size = sum(f.stat().st_size for f in out.glob("*/*.mcap"))
                 results[name].append((it["deadline_misses"], it["cycles"], it["lateness_us_p99"],
-                                      it["lateness_us_max"], size))
-    print(f"{'mode':<18} {'misses / cycles per round':>28} {'lateness p99 [us]':>22} "
-          f"{'MCAP bytes per trial':>22} {'write rate':>12}")
+                                      it["cycle_us_p50"], it["cycle_us_p99"], size))
+    import numpy as np
+
+    print(f"{'mode':<18} {'misses per round':>26} {'miss ratio':>10} {'lateness p99 [us]':>18} "
+          f"{'cycle p50 / p99 [us]':>21} {'MCAP bytes/trial':>17} {'write rate':>11}")
     for name, rows in results.items():
-        misses = ", ".join(f"{m}/{c}" for m, c, *_ in rows)
-        p99 = ", ".join(f"{p:.0f}" for _, _, p, _, _ in rows)
-        size = max(r[4] for r in rows)
+        misses = ",".join(str(m) for m, *_ in rows)
+        ratio = sum(m for m, *_ in rows) / max(1, sum(m + c for m, c, *_ in rows))
+        p99 = float(np.median([r[2] for r in rows]))
+        c50, c99 = (float(np.median([r[i] for r in rows])) for i in (3, 4))
+        size = max(r[5] for r in rows)
         rate = f"{size / args.seconds / 1e3:.0f} kB/s" if size else "-"
-        print(f"{name:<18} {misses:>28} {p99:>22} {size:>22,d} {rate:>12}")
+        print(f"{name:<18} {misses:>26} {ratio:>10.3%} {p99:>18.0f} {c50:>10.2f} / {c99:<8.2f} "
+              f"{size:>17,d} {rate:>11}")
+    print("(lateness p99 and cycle times: the median over the rounds)")
 
 
 if __name__ == "__main__":
