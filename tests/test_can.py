@@ -338,3 +338,35 @@ def test_real_bridge_needs_the_return_move(tmp_path, capsys):
     assert code == 2
     assert "use --reset move" in capsys.readouterr().err
     assert not (tmp_path / "r").exists()  # refused before anything was opened
+
+
+def test_a_lost_bus_mid_trial_trips_and_the_session_ends_safely(tmp_path):
+    import can
+
+    from helpers import session
+
+    exp, robot, drv, emu, sniff = rig(tmp_path, "lost")
+    s, _, _, sets = session(tmp_path, wrap=lambda sim: drv, iterations=3)
+    bus = drv._bus  # the emulated bridge's bus, handed to the driver (the session opens it)
+    real_recv = bus.recv
+    calls = {"n": 0}
+
+    def recv(timeout=None):  # the interface goes down in trial 1 (socketcan: ENETDOWN)
+        calls["n"] += 1
+        if drv.counters["cycles"] > 1500:
+            raise can.CanOperationError("Failed to receive: [Errno 100] Network is down")
+        return real_recv(timeout)
+
+    bus.recv = recv
+    try:
+        summary = s.run(sets)
+    finally:
+        drv.release()
+        sniff.close()
+    assert summary["end_cause"]["reason"] == "backend fault"
+    assert "CAN receive failed" in summary["end_cause"]["detail"]
+    assert summary["ended"].startswith("tripped")
+    assert summary["backend_final"] == {"state": "closed", "last_command": [0.0] * 6}
+    assert "backend closed with zero torque" in (s.out_dir / "session.log").read_text()
+    assert len(summary["sets"][0]["iterations"]) == 2  # trial 0 learned, trial 1 tripped
+    assert (s.out_dir / sets[0].name / "learned.json").exists()

@@ -8,12 +8,14 @@ timing, as the spec intends, at the price of one period of transport delay again
 
 The per-cycle path runs on the control thread (no Notifier thread) with two pre-built messages
 packed in place by precompiled structs. Every unexpected, stale, mismatched or malformed frame is
-counted and never raises; the spec's trip conditions raise BridgeFault (a HALError), K consecutive
-missed cycles raise HALTimeout.
+counted and never raises; the spec's trip conditions and a lost bus (python-can raising on send
+or receive: the interface went down) raise BridgeFault (a HALError), K consecutive missed cycles
+raise HALTimeout.
 """
 
 from __future__ import annotations
 
+import logging
 import time
 from pathlib import Path
 
@@ -25,6 +27,8 @@ from ailc_hw.hal import Backend, HALError, HALTimeout
 from . import protocol as p
 from .calibration import Calibration, CalibrationError, from_pose
 from .config import CanConfig
+
+log = logging.getLogger("ailc_hw.can")
 
 COUNTER_NAMES = ("cycles", "missed_cycles", "stale_frames", "pair_errors", "unexpected_ids",
                  "malformed_frames", "bridge_clamps", "error_frames", "heartbeats")
@@ -108,7 +112,7 @@ class CanBridgeBackend(Backend):
         try:
             self._bus.send(self._cmd_a)
             self._bus.send(self._cmd_b)
-        except can.CanError as exc:
+        except (can.CanError, OSError) as exc:  # the interface went down, or its queue is full
             raise BridgeFault(f"CAN send failed: {exc}") from None
 
     def _dispatch(self, msg: can.Message, seq: int) -> int:
@@ -179,14 +183,17 @@ class CanBridgeBackend(Backend):
         deadline = time.perf_counter() + self._timeout_s
         got = 0
         recv = self._bus.recv
-        while got != 7:
-            # past the deadline, frames already received still count (the host was late to look,
-            # not the bridge to answer): poll without waiting
-            remaining = deadline - time.perf_counter()
-            msg = recv(remaining if remaining > 0.0 else 0.0)
-            if msg is None:
-                break
-            got |= self._dispatch(msg, seq)
+        try:
+            while got != 7:
+                # past the deadline, frames already received still count (the host was late to
+                # look, not the bridge to answer): poll without waiting
+                remaining = deadline - time.perf_counter()
+                msg = recv(remaining if remaining > 0.0 else 0.0)
+                if msg is None:
+                    break
+                got |= self._dispatch(msg, seq)
+        except (can.CanError, OSError) as exc:  # a lost bus is a backend fault: the loop trips
+            raise BridgeFault(f"CAN receive failed: {exc}") from None
         self.counters["cycles"] += 1
         return got == 7
 
@@ -310,7 +317,10 @@ class CanBridgeBackend(Backend):
 
     def _shutdown_bus(self) -> None:
         if self._bus is not None and self._own_bus:
-            self._bus.shutdown()
+            try:
+                self._bus.shutdown()
+            except (can.CanError, OSError) as exc:  # close is safe from any state, a dead bus too
+                log.warning("CAN bus shutdown failed: %s", exc)
         if self._own_bus:
             self._bus = None
 
