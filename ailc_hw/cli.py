@@ -66,9 +66,10 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--out", type=Path, default=None,
                      help="run directory (default: runs/<date-time>)")
     run.add_argument("--pacing", choices=["none", "realtime", "hardware"], default=None,
-                     help="none: as fast as possible (sim default); realtime: 1/rate deadlines "
-                     "(sleep, then spin); hardware: the backend's read paces the loop (the sim "
-                     "then emulates a board clock)")
+                     help="none: as fast as possible (the simulators' default); realtime: 1/rate "
+                     "deadlines, sleep then spin (the default, and the only choice, for a real "
+                     "CAN bridge); hardware: the backend's read paces the loop (the sim then "
+                     "emulates a board clock)")
     run.add_argument("--quiet", action="store_true", help="print only the final tables")
     run.add_argument("--no-log", action="store_true", dest="no_log",
                      help="do not write the per-trial MCAP logs (telemetry off)")
@@ -218,8 +219,15 @@ def cmd_run(args, out) -> int:
     from .backends import build
     from .hal import ReadonlyBackend
 
-    pacing = args.pacing or "none"
-    if args.backend == "can" and args.bridge != "sim" and exp.reset.mode != "move":
+    real_bridge = args.backend == "can" and args.bridge != "sim"
+    pacing = args.pacing or ("realtime" if real_bridge else "none")
+    if real_bridge and pacing != "realtime":
+        # the bridge samples when a command pair arrives: unpaced, the loop (and the reference,
+        # indexed by cycle) would run as fast as the bus answers, ~2x the configured rate
+        raise ConfigError(f"--pacing {pacing}: a real bridge samples when the host sends, so only "
+                          "realtime deadlines keep the 1/rate grid; use --pacing realtime (the "
+                          "default for a real bridge)")
+    if real_bridge and exp.reset.mode != "move":
         raise ConfigError(f"reset.mode = {exp.reset.mode}: a real arm cannot be placed by software; "
                           "use --reset move (and reset.delta_q >= |q_d'(0)|, e.g. --set "
                           "reset.delta_q=0.5)")

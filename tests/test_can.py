@@ -325,7 +325,7 @@ def test_calibrate_command_and_a_missing_bridge(tmp_path, capsys):
     code = main(["run", "--backend", "can", "--can-interface", "virtual", "--can-channel",
                  "nobody-here", "--yes", "--iterations", "1", "--duration", "1", "--reset", "move",
                  "--set", "reset.delta_q=0.5", "--no-log", "--out", str(tmp_path / "r"),
-                 "--calibration", str(cal)])
+                 "--calibration", str(cal), "--set", "realtime.mlockall=false"])  # not pytest's memory
     assert code == 6
     assert "no heartbeat from bridge node 1" in capsys.readouterr().err
 
@@ -338,6 +338,19 @@ def test_real_bridge_needs_the_return_move(tmp_path, capsys):
     assert code == 2
     assert "use --reset move" in capsys.readouterr().err
     assert not (tmp_path / "r").exists()  # refused before anything was opened
+
+
+@pytest.mark.parametrize("pacing", ["none", "hardware"])
+def test_real_bridge_runs_only_on_realtime_deadlines(tmp_path, capsys, pacing):
+    # unpaced, the loop would run as fast as the bridge answers: the reference ~2x too fast
+    from ailc_hw.cli import main
+
+    code = main(["run", "--backend", "can", "--can-interface", "virtual", "--can-channel", "x",
+                 "--reset", "move", "--set", "reset.delta_q=0.5", "--pacing", pacing,
+                 "--out", str(tmp_path / "r")])
+    assert code == 2
+    assert f"--pacing {pacing}: a real bridge" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()
 
 
 def test_a_lost_bus_mid_trial_trips_and_the_session_ends_safely(tmp_path):
