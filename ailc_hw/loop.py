@@ -95,7 +95,7 @@ def run_cycles(backend, cycle, slots: int, period_s: float, pacing: str, timing:
     cycle fills tau and returns 0 to go on, or a trip code: the supervisor has zeroed tau, the loop
     writes that zero and ends. A read timeout and the deadline policy end the trial the same way
     (zero written, code returned). ``stop`` is a one-element array a signal handler sets non-zero;
-    ``stamp`` (2 floats) receives each cycle's start and lateness [ns] before the cycle runs.
+    ``stamp[0:2]`` receive each cycle's start and lateness [ns] before the cycle runs.
     ``clock`` gives now_ns() and sleep(s): the host's (ailc_hw.clock), or a simulated one in tests.
     Returns the code; timing.last_slot is the slot of the last cycle run."""
     from .hal import HALError, HALTimeout
@@ -103,8 +103,7 @@ def run_cycles(backend, cycle, slots: int, period_s: float, pacing: str, timing:
 
     if pacing not in PACINGS:
         raise ValueError(f"pacing must be one of {PACINGS}")
-    sleep = clock.sleep
-    clock = clock.now_ns
+    sleep, now_ns = clock.sleep, clock.now_ns  # bound once: no attribute look-up per cycle
     period = int(round(period_s * 1e9))
     spin = int(spin_us * 1e3)
     paced = pacing == "realtime"
@@ -113,7 +112,7 @@ def run_cycles(backend, cycle, slots: int, period_s: float, pacing: str, timing:
     compute_ns, write_ns, ran = timing.compute_ns, timing.write_ns, timing.ran
     max_consec, max_ratio, window = (policy.max_consecutive_misses, policy.max_miss_ratio,
                                      policy.window_slots)
-    t0 = clock() + (period if paced else 0)
+    t0 = now_ns() + (period if paced else 0)
     i = 0
     code = 0
     cycles = 0
@@ -123,12 +122,12 @@ def run_cycles(backend, cycle, slots: int, period_s: float, pacing: str, timing:
     while i < slots:
         deadline = t0 + i * period
         if paced:
-            now = clock()
+            now = now_ns()
             if deadline - now > spin:
                 sleep((deadline - now - spin) * 1e-9)
-            while clock() < deadline:
+            while now_ns() < deadline:
                 pass
-        a = clock()
+        a = now_ns()
         try:
             t = read(q)
         except HALError as exc:  # a timeout, or a fault the backend reports: a trip
@@ -141,14 +140,14 @@ def run_cycles(backend, cycle, slots: int, period_s: float, pacing: str, timing:
             except HALError:
                 pass  # the backend is faulted; the session's disable sends zero again
             break
-        b = clock()
+        b = now_ns()
         if stamp is not None:
             stamp[0] = a
             stamp[1] = a - deadline if pacing != "none" else 0
         code = cycle(i, t, q, tau)
-        c = clock()
+        c = now_ns()
         write(tau)
-        d = clock()
+        d = now_ns()
         start_ns[i] = a
         lateness[i] = a - deadline if pacing != "none" else 0
         read_ns[i] = b - a

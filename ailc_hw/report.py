@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import threading
+
 import numpy as np
 from rich.table import Table
 
@@ -41,8 +43,6 @@ class LiveReport:
         self.progress.refresh()
 
     def _trial_bar(self, k: int, slots: int, cycles_done) -> None:
-        import threading
-
         if self.progress is None or cycles_done is None:
             return
         progress = self.progress

@@ -84,7 +84,6 @@ class TrialController:
         for a in (self.q_log, self.qbar_log, self.nu_log, self.tau_log):
             a[:] = 0.0
         self.filt[:] = 0.0
-        self.stamp[3] = 0.0
         self.sup.arm(last_command)
 
     def warm_up(self) -> None:
