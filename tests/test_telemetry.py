@@ -94,9 +94,17 @@ def test_rrd_holds_entities_samples_and_blueprint(logged_run):
         # decimated to 100 Hz: slots 0, 10, ..., 2000 of each of 3 trials (+ the static name row)
         assert rows[f"/joints/{j}/q"] - 1 == 3 * 201
         assert rows[f"/tau/{j}"] - 1 == 3 * 201
-    for entity in ("/arm/links", "/arm/actual", "/arm/desired", "/error/sum_abs",
+    for entity in ("/arm/links", "/arm/actual/0000", "/arm/desired", "/error/sum_abs",
                    "/loop/lateness_us", "/learning/theta_k00", "/iterations/e_sum/tau_f_0.5"):
         assert entity in rows, entity
+    # the flange path: one row per arm sample (25 Hz: slots 0, 40, ..., 2000), in pieces of <= 26
+    # points, so what is sent grows with the samples, not with their square; a Clear per trial
+    arm_samples = rows["/arm/links"]
+    assert arm_samples == 3 * 51
+    pieces = sorted(e for e in rows if e.startswith("/arm/actual/"))
+    assert sum(rows[e] for e in pieces) == arm_samples
+    assert rows["/arm/actual"] == 3  # the Clear at each trial's start
+    assert len(pieces) == 2  # 51 samples a trial: 26 in piece 0000, 25 (+ its first point) in 0001
 
 
 def test_dashboard_server_binds_to_loopback_only(tmp_path):

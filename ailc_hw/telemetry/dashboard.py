@@ -12,6 +12,8 @@ import numpy as np
 from . import ring as R
 
 TIMELINE = "session_time"
+PATH = "/arm/actual"  # the flange path, one entity per piece of SEGMENT points
+SEGMENT = 25
 
 
 def blueprint(n_joints: int = 6):
@@ -74,15 +76,19 @@ class Dashboard:
             rr.log(f"/tau/{j + 1}", rr.SeriesLines(names=f"tau{j + 1}"), static=True)
         if reference_xyz is not None:
             rr.log("/arm/desired", rr.LineStrips3D([np.asarray(reference_xyz)]), static=True)
-        self._path: list[np.ndarray] = []
+        self._segment: list[np.ndarray] = []  # the open piece of the flange path
+        self._segments = 0
 
     def begin_trial(self, meta: dict) -> None:
         """Trials follow each other on the session timeline (trial n starts at n T)."""
         self.k = int(meta.get("k", self.k))
-        self._path = []
         self._esum = 0.0
         self.offset = self.trials_seen * self.trial_duration
         self.trials_seen += 1
+        self._segment = []
+        self._segments = 0
+        self.rr.set_time(TIMELINE, duration=self.offset)
+        self.rr.log(PATH, self.rr.Clear(recursive=True))  # the last trial's path goes
 
     def add_rows(self, rows: np.ndarray) -> None:
         rr = self.rr
@@ -109,10 +115,19 @@ class Dashboard:
         for r in arm:
             frames = self.robot.frames(r[R.COL_Q:R.COL_QD])
             pts = frames[:, :3, 3]
-            self._path.append(pts[-1])
             rr.set_time(TIMELINE, duration=self.offset + r[R.COL_SLOT] * self.dt)
             rr.log("/arm/links", rr.LineStrips3D([pts], radii=0.01))
-            rr.log("/arm/actual", rr.LineStrips3D([np.array(self._path)], radii=0.002))
+            self._log_path_point(pts[-1])
+
+    def _log_path_point(self, p: np.ndarray) -> None:
+        """The flange path so far, in pieces of SEGMENT points: each sample re-sends only the open
+        piece, so a trial costs O(samples), not O(samples^2); closed pieces stay shown."""
+        if len(self._segment) > SEGMENT:
+            self._segments += 1
+            self._segment = self._segment[-1:]  # the next piece starts where this one ends
+        self._segment.append(p)
+        self.rr.log(f"{PATH}/{self._segments:04d}",
+                    self.rr.LineStrips3D([np.array(self._segment)], radii=0.002))
 
     def end_trial(self, payload: dict) -> None:
         rr = self.rr
