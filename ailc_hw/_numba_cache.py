@@ -34,3 +34,9 @@ def configure_numba_cache() -> None:
         import numba
 
         numba.config.CACHE_DIR = target
+
+
+def cache_is_warm() -> bool:
+    """True when this source tree's kernels are already compiled on disk (numba's index files)."""
+    target = os.environ.get("NUMBA_CACHE_DIR")
+    return bool(target) and any(Path(target).rglob("*.nbi"))

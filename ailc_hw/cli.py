@@ -207,6 +207,10 @@ def cmd_run(args, out) -> int:
     from .report import LiveReport, print_comparison, print_set_table
     from .session import Session
 
+    from ._numba_cache import cache_is_warm
+
+    if not args.quiet and not cache_is_warm():
+        out.print("first run of this version: compiling the numba kernels (~10-15 s, cached after)")
     exp, robot, units, ref, bounds, theta_star, gains = _prepare(args)
     sets = list(exp.sets)
     if args.tau_f is not None:

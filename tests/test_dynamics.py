@@ -159,3 +159,13 @@ def test_ik_reports_unreachable_pose(robot):
     pose[:3, 3] = [2.0, 0.0, 0.3]
     with pytest.raises(IKError, match="did not converge"):
         robot.ik(pose, np.zeros(robot.n))
+
+
+def test_the_first_run_message_knows_a_cold_cache(tmp_path, monkeypatch):
+    from ailc_hw._numba_cache import cache_is_warm
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    assert not cache_is_warm()
+    (tmp_path / "ailc_hw" / "robot").mkdir(parents=True)
+    (tmp_path / "ailc_hw" / "robot" / "kernels.rnea-1.py311.nbi").write_bytes(b"")
+    assert cache_is_warm()
