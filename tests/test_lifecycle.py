@@ -252,3 +252,24 @@ def test_fault_state_holds_zero_torque_until_cleared(tmp_path):
     sim.enable()
     sim.close()
     assert sim.state is HALState.CLOSED and np.all(sim.last_received == 0.0)
+
+
+def test_compiled_cycle_plant_and_encoders_allocate_nothing_per_cycle():
+    """numba's own allocation counters (NUMBA_NRT_STATS, in a child): 1000 calls from compiled
+    code allocate exactly what 1 call does (the arguments' boxing at the boundary), i.e. nothing
+    per cycle."""
+    import json
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    probe = Path(__file__).with_name("alloc_probe.py")
+    env = {**os.environ, "NUMBA_NRT_STATS": "1"}
+    done = subprocess.run([sys.executable, str(probe)], env=env, capture_output=True, text=True,
+                          timeout=300)
+    assert done.returncode == 0, done.stderr
+    counts = json.loads(done.stdout.strip().splitlines()[-1])
+    assert set(counts) == {"cycle", "plant", "encoders"}
+    for name, (once, thousand) in counts.items():
+        assert thousand == once, f"{name}: {once} allocations for 1 call, {thousand} for 1000"

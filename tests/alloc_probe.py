@@ -1,0 +1,72 @@
+"""Run by test_lifecycle in a child with NUMBA_NRT_STATS=1 (read when numba starts): how many
+allocations numba's runtime makes for 1 and for 1000 calls of the compiled cycle, plant step and
+encoder model, each called in a compiled loop. Prints JSON."""
+
+import json
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+from numba import njit
+from numba.core.runtime import rtsys
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from helpers import session  # noqa: E402
+
+from ailc_hw.trial import TrialController, control_cycle  # noqa: E402
+from sim_backend import plant as pl  # noqa: E402
+
+
+@njit
+def cycles(n, rest):
+    code = 0
+    for i in range(n):
+        code += control_cycle(i, i * 1e-3, *rest)
+    return code
+
+
+@njit
+def steps(n, P, F, nj, S, W, x, tau, ext, dt):
+    for i in range(n):
+        pl.step(P, F, nj, S, W, x, tau, ext, i * dt, dt, 1)
+
+
+@njit
+def measures(n, x, nj, cpr, direction, noise, q, counts):
+    for i in range(n):
+        pl.measure(x, nj, cpr, direction, True, noise, 0, q, counts)
+
+
+def allocations(f, *args) -> int:
+    before = rtsys.get_allocation_stats().alloc
+    f(*args)
+    return rtsys.get_allocation_stats().alloc - before
+
+
+def main() -> None:
+    s, _, sim, _ = session(tempfile.mkdtemp())
+    c = s.exp.controller
+    ctl = TrialController(s.ref.q, s.ref.qd, s.units, c.kp, c.kd, c.sigma, s.exp.estimator.rho_nu,
+                          s.dt, s.supervisor)
+    ctl.begin(np.zeros(ctl.slots), np.zeros(6))
+    sup = ctl.sup
+    q, tau = s.ref.q[0].copy(), np.zeros(6)
+    rest = (q, ctl.q_d, ctl.qd_d, ctl._ps, ctl._ts, ctl.filt, ctl.fa, ctl.fc, ctl.rho, ctl.kp,
+            ctl.kd, ctl.sigma, ctl.theta, ctl.q_log, ctl.qbar_log, ctl.nu_log, ctl.tau_log, tau,
+            sup.limits, sup.state, sup.params, sup.info, sup.last_time, ctl._rows, ctl._header,
+            ctl.stamp)
+    sim.x[:6] = s.ref.q[0]
+    plant = (sim.P, sim.F, 6, sim.S, sim.W, sim.x, tau, sim._ext, 1e-3)
+    enc = (sim.x, 6, sim._cpr, sim._dir, sim._noise, np.zeros(6), sim.counts)
+    out = {}
+    for name, f, args in (("cycle", cycles, (rest,)), ("plant", steps, plant),
+                          ("encoders", measures, enc)):
+        f(1, *args)  # compiled before counting
+        out[name] = [allocations(f, 1, *args), allocations(f, 1000, *args)]
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()
