@@ -15,6 +15,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from helpers import session  # noqa: E402
 
+from ailc_hw.telemetry.ring import SharedRing  # noqa: E402
 from ailc_hw.trial import TrialController, control_cycle  # noqa: E402
 from sim_backend import plant as pl  # noqa: E402
 
@@ -50,6 +51,8 @@ def main() -> None:
     c = s.exp.controller
     ctl = TrialController(s.ref.q, s.ref.qd, s.units, c.kp, c.kd, c.sigma, s.exp.estimator.rho_nu,
                           s.dt, s.supervisor)
+    ring = SharedRing(512)  # the telemetry ring: 1000 calls fill it, then count the overflow
+    ctl.attach_ring(ring)
     ctl.begin(np.zeros(ctl.slots), np.zeros(6))
     sup = ctl.sup
     q, tau = s.ref.q[0].copy(), np.zeros(6)
@@ -65,6 +68,9 @@ def main() -> None:
                           ("encoders", measures, enc)):
         f(1, *args)  # compiled before counting
         out[name] = [allocations(f, 1, *args), allocations(f, 1000, *args)]
+    out["ring_rows_overflowed"] = [int(ring.header[0]), int(ring.header[2])]
+    del rest, ctl
+    ring.close()
     print(json.dumps(out))
 
 

@@ -270,6 +270,8 @@ def test_compiled_cycle_plant_and_encoders_allocate_nothing_per_cycle():
                           timeout=300)
     assert done.returncode == 0, done.stderr
     counts = json.loads(done.stdout.strip().splitlines()[-1])
+    pushed, overflowed = counts.pop("ring_rows_overflowed")
+    assert (pushed, overflowed) == (512, 490)  # the cycle's ring push ran both ways: row, overflow
     assert set(counts) == {"cycle", "plant", "encoders"}
     for name, (once, thousand) in counts.items():
         assert thousand == once, f"{name}: {once} allocations for 1 call, {thousand} for 1000"
