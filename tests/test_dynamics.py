@@ -157,8 +157,35 @@ def test_ik_reports_unreachable_pose(robot):
 
     pose = np.eye(4)
     pose[:3, 3] = [2.0, 0.0, 0.3]
-    with pytest.raises(IKError, match="did not converge"):
+    with pytest.raises(IKError, match="out of reach"):
         robot.ik(pose, np.zeros(robot.n))
+
+
+def test_closed_form_ik_gives_all_eight_solutions_and_the_seeds_branch(robot):
+    """Spherical wrist: every closed-form solution reproduces the pose, the configuration that
+    made it is among them, and ik() from a nearby seed returns that one (its branch)."""
+    rng = np.random.default_rng(7)
+    for _ in range(100):
+        q = rng.uniform(robot.q_min * 0.95, robot.q_max * 0.95)
+        pose = robot.fk(q)
+        sols = robot.ik_solutions(pose)
+        assert len(sols) == 8
+        for s in sols:
+            assert np.allclose(robot.fk(s), pose, atol=1e-10)
+        wrapped = [np.abs((s - q + np.pi) % (2 * np.pi) - np.pi).max() for s in sols]
+        assert min(wrapped) < 1e-9
+        assert sorted(wrapped)[1] > 1e-3  # the eight are distinct configurations
+        seed = q + rng.uniform(-0.05, 0.05, robot.n)
+        assert np.allclose(robot.ik(pose, seed), q, atol=1e-9)
+
+
+def test_closed_form_ik_at_a_wrist_singularity_keeps_the_seeds_wrist(robot):
+    q = np.radians([10.0, -30.0, -80.0, 25.0, 0.0, -40.0])  # q5 = 0: z4 and z6 aligned
+    pose = robot.fk(q)
+    seed = q + np.radians([1, 1, 1, 3, 1, -2])
+    out = robot.ik(pose, seed)
+    assert np.allclose(robot.fk(out), pose, atol=1e-10)
+    assert abs(out[3] - seed[3]) < np.radians(5)  # the free wrist angle follows the seed
 
 
 def test_the_first_run_message_knows_a_cold_cache(tmp_path, monkeypatch):

@@ -14,6 +14,7 @@ import numpy as np
 from ..config.base import load_model
 from ..config.robot import RobotConfig
 from . import kernels as K
+from .ik import SphericalWristIK, has_spherical_wrist
 
 
 @dataclass(frozen=True)
@@ -83,6 +84,7 @@ class Robot:
         self.coulomb_smoothing = float(f.coulomb_smoothing_rad_s)
         self.P = self.packed()
         self._S = K.make_scratch(self.n)
+        self._closed_form = SphericalWristIK(self) if has_spherical_wrist(self.dh) else None
 
     def packed(self, mass_scale: float = 1.0, armature_scale: float = 1.0) -> np.ndarray:
         """The flat parameter vector of the kernels; scale factors make an off-nominal plant."""
@@ -124,13 +126,19 @@ class Robot:
         return out
 
     def ik(self, pose, q_seed, tol: float = 1e-12, max_iter: int = 60) -> np.ndarray:
-        """Flange pose -> joint angles by Newton's method from q_seed.
+        """Flange pose -> joint angles on the branch of q_seed.
 
-        Newton steps from a nearby seed stay on the seed's branch, which is what a trajectory
-        needs (continuity with the previous sample). Raises IKError when it does not converge.
+        With a spherical wrist (ailc_hw.robot.ik), the closed-form solution nearest the seed,
+        unwrapped next to it, then Newton steps to tol (one or two: round-off). Otherwise Newton
+        from the seed, whose bounded steps stay on the seed's branch. Raises IKError when the pose
+        is out of reach or Newton does not converge.
         """
         pose = np.asarray(pose, float)
         q = np.array(q_seed, float)
+        if self._closed_form is not None:
+            q = self._closed_form.nearest(pose, q)
+            if q is None:
+                raise IKError(f"pose out of reach: flange at {np.round(pose[:3, 3], 4)} m")
         for _ in range(max_iter):
             T = self.fk(q)
             err = np.concatenate([pose[:3, 3] - T[:3, 3], rotation_error(pose[:3, :3], T[:3, :3])])
@@ -141,6 +149,13 @@ class Robot:
             big = np.max(np.abs(step))
             q += step if big < 0.3 else step * (0.3 / big)  # bounded steps keep the branch
         raise IKError(f"inverse kinematics did not converge to {tol:g} from seed {np.round(q_seed, 4)}")
+
+    def ik_solutions(self, pose, q_seed=None) -> list[np.ndarray]:
+        """Every closed-form solution (up to 8, wrapped to [-pi, pi)); needs a spherical wrist."""
+        if self._closed_form is None:
+            raise IKError("no closed form: the DH table is not an elbow arm with a spherical wrist")
+        seed = np.zeros(self.n) if q_seed is None else np.asarray(q_seed, float)
+        return self._closed_form.solutions(np.asarray(pose, float), seed)
 
     # --- dynamics -----------------------------------------------------------------------------------
     def mass_matrix(self, q) -> np.ndarray:
