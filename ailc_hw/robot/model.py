@@ -28,6 +28,10 @@ class IKError(RuntimeError):
     pass
 
 
+# a seed this close to the pose is on its branch: Newton alone (1-2 steps) instead of the closed form
+NEAR_M, NEAR_RAD = 0.01, 0.05
+
+
 def _inertia_matrix(v) -> np.ndarray:
     ixx, iyy, izz, ixy, ixz, iyz = v
     return np.array([[ixx, ixy, ixz], [ixy, iyy, iyz], [ixz, iyz, izz]], float)
@@ -128,14 +132,18 @@ class Robot:
     def ik(self, pose, q_seed, tol: float = 1e-12, max_iter: int = 60) -> np.ndarray:
         """Flange pose -> joint angles on the branch of q_seed.
 
-        With a spherical wrist (ailc_hw.robot.ik), the closed-form solution nearest the seed,
-        unwrapped next to it, then Newton steps to tol (one or two: round-off). Otherwise Newton
-        from the seed, whose bounded steps stay on the seed's branch. Raises IKError when the pose
-        is out of reach or Newton does not converge.
+        Newton from the seed when the seed is near the pose (along a path: the previous sample),
+        whose bounded steps stay on the seed's branch. From a far seed, with a spherical wrist
+        (ailc_hw.robot.ik), the closed-form solution nearest the seed, unwrapped next to it, then
+        Newton to tol (round-off). Raises IKError when the pose is out of reach or Newton does not
+        converge.
         """
         pose = np.asarray(pose, float)
         q = np.array(q_seed, float)
-        if self._closed_form is not None:
+        T = self.fk(q)
+        err = np.concatenate([pose[:3, 3] - T[:3, 3], rotation_error(pose[:3, :3], T[:3, :3])])
+        if self._closed_form is not None and (np.linalg.norm(err[:3]) > NEAR_M
+                                              or np.linalg.norm(err[3:]) > NEAR_RAD):
             q = self._closed_form.nearest(pose, q)
             if q is None:
                 raise IKError(f"pose out of reach: flange at {np.round(pose[:3, 3], 4)} m")
