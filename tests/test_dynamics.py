@@ -175,8 +175,14 @@ def test_closed_form_ik_gives_all_eight_solutions_and_the_seeds_branch(robot):
         wrapped = [np.abs((s - q + np.pi) % (2 * np.pi) - np.pi).max() for s in sols]
         assert min(wrapped) < 1e-9
         assert sorted(wrapped)[1] > 1e-3  # the eight are distinct configurations
-        seed = q + rng.uniform(-0.05, 0.05, robot.n)
+        seed = q + rng.uniform(-0.05, 0.05, robot.n)  # near: Newton stays on the seed's branch
         assert np.allclose(robot.ik(pose, seed), q, atol=1e-9)
+        far = q + rng.uniform(-0.8, 0.8, robot.n)  # far: the closed-form solution nearest the seed
+        wrap = lambda v: (v + np.pi) % (2 * np.pi) - np.pi  # noqa: E731
+        nearest = min(sols, key=lambda s: np.abs(wrap(s - far)).max())
+        out = robot.ik(pose, far)
+        assert np.allclose(wrap(out - nearest), 0.0, atol=1e-9)
+        assert np.abs(out - far).max() <= np.pi + 1e-9  # unwrapped next to the seed
 
 
 def test_closed_form_ik_at_a_wrist_singularity_keeps_the_seeds_wrist(robot):
