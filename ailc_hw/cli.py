@@ -65,6 +65,9 @@ def build_parser() -> argparse.ArgumentParser:
                      help="trial length T [s] (overrides 'trial_duration_s')")
     run.add_argument("--out", type=Path, default=None,
                      help="run directory (default: runs/<date-time>)")
+    run.add_argument("--resume", type=Path, default=None, metavar="RUN_DIR",
+                     help="continue RUN_DIR where it stopped (a trip, a signal, a crash, or more "
+                     "--iterations): its own experiment, each set from its last learned theta")
     run.add_argument("--pacing", choices=["none", "realtime", "hardware"], default=None,
                      help="none: as fast as possible (the simulators' default); realtime: 1/rate "
                      "deadlines, sleep then spin (the default, and the only choice, for a real "
@@ -209,6 +212,10 @@ def cmd_run(args, out) -> int:
 
     from ._numba_cache import cache_is_warm
 
+    from . import resume
+
+    if args.resume:
+        resume.resume_arguments(args)  # the run's own experiment.yaml, into the same directory
     if not args.quiet and not cache_is_warm():
         out.print("first run of this version: compiling the numba kernels (~10-15 s, cached after)")
     exp, robot, units, ref, bounds, theta_star, gains = _prepare(args)
@@ -237,6 +244,11 @@ def cmd_run(args, out) -> int:
                           "reset.delta_q=0.5)")
     out_dir = args.out or Path("runs") / time.strftime("%Y%m%d-%H%M%S")
     out_dir.mkdir(parents=True, exist_ok=True)
+    if args.resume:
+        state = resume.load_state(out_dir, sets, theta_star)
+    else:
+        state = None
+        resume.save_run_definition(out_dir, exp, sets, robot.source)
     # paced sim runs simulate on the wall clock: a late cycle then costs what it would on the arm
     backend = build(args.backend, args, exp, robot, out_dir)
     simulated = args.backend == "sim" or args.bridge == "sim"
@@ -262,6 +274,7 @@ def cmd_run(args, out) -> int:
             out.print(f"dashboard: rerun {telemetry.dashboard_uri}")
     session = Session(exp, robot, backend, ref, units, theta_star, out_dir, pacing=pacing,
                       report=live, harden_realtime=pacing != "none", telemetry=telemetry,
+                      resume=state,
                       extra_summary={"backend": args.backend, "config_file": str(args.config),
                                      "dry_run": bool(args.dry_run), "bounds": bounds.as_dict()})
     out.print(f"ailc-hw: {args.config.name}, {len(sets)} set(s) x {exp.iterations} trials x "

@@ -81,7 +81,7 @@ class Session:
     def __init__(self, exp: ExperimentConfig, robot: Robot, backend, ref: JointReference,
                  units: ControllerUnits, theta_star: float, out_dir: Path, pacing: str = "none",
                  report=None, extra_summary: dict | None = None, harden_realtime: bool = False,
-                 telemetry=None, clock=HOST_CLOCK):
+                 telemetry=None, clock=HOST_CLOCK, resume: dict | None = None):
         self.exp, self.robot, self.backend, self.ref, self.units = exp, robot, backend, ref, units
         self.theta_star = float(theta_star)
         self.out_dir = Path(out_dir)
@@ -105,7 +105,10 @@ class Session:
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self._check_reset_feasible()
         self.telemetry = telemetry
+        self.resume = resume or {}  # set name -> ailc_hw.resume.SetState: go on from there
         self.index: list[dict] = []
+        if resume is not None and (self.out_dir / "index.json").exists():
+            self.index = json.loads((self.out_dir / "index.json").read_text())["trials"]
         self._robot_yaml = Path(robot.source).read_text() if Path(robot.source).exists() else ""
         self._run_meta = {"package_version": version(), "git_revision": git_revision(),
                           "seed_reset": str(exp.reset.seed), "seed_plant": str(exp.plant.seed)}
@@ -125,6 +128,7 @@ class Session:
                 "units": self.exp.units, "dt": self.dt, "pacing": self.pacing,
                 "realtime": self.realtime_messages, "backend_final": self.backend_final,
                 "telemetry": self.telemetry_report,
+                "resumed_from": {name: st.k_next for name, st in self.resume.items()} or None,
                 "sets": [s.as_dict() for s in self.sets],
                 **self.summary_extra, "config": self.exp.model_dump()}
 
@@ -192,6 +196,7 @@ class Session:
             if code else None
         self.telemetry.end_trial(end_of_trial_payload(tset.name, k, law, law_switched, theta,
                                                       w_prev, self.dt, timing, trip))
+        self.index = [e for e in self.index if (e["set"], e["k"]) != (tset.name, k)]  # a rerun
         self.index.append({"set": tset.name, "k": k, "tau_b": tset.tau_b_s, "tau_f": tset.tau_f_s,
                            "file": str(trial_file.relative_to(self.out_dir))})
         atomic_write_json(self.out_dir / "index.json", {"trials": self.index})
@@ -283,10 +288,20 @@ class Session:
         if self.telemetry is not None:
             ctl.attach_ring(self.telemetry.ring)
         w_prev = None
-        save_theta(set_dir / "theta_00.npy", theta)
         sup_w_history: list[float] = []
         law = prev_law = "-"
-        for k in range(exp.iterations):
+        k_first = 0
+        st = self.resume.get(tset.name)
+        if st is not None:  # go on from the learned state of a stopped run (ailc_hw.resume)
+            res.iterations, res.frozen_at, res.trips = st.iterations, st.frozen_at, st.trips or []
+            if st.theta is not None:
+                theta, k_first, law = st.theta.copy(), st.k_next, st.law_next
+                sup_w_history = list(st.sup_w_history)
+                prev_law = res.iterations[-1]["law"] if res.iterations else "-"
+            log.info("set %s: resumed at k=%d", tset.name, k_first)
+        if k_first == 0:
+            save_theta(set_dir / "theta_00.npy", theta)
+        for k in range(k_first, exp.iterations):
             self._check_stop()
             trial_file = set_dir / f"trial_{k:02d}.mcap"
             if self.telemetry is not None:

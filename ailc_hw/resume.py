@@ -1,0 +1,91 @@
+"""Continue a run where it stopped (`ailc-hw run --resume RUN_DIR`).
+
+Every run directory holds its own definition: `experiment.yaml` (the resolved experiment, with the
+sets actually run) and `robot.yaml` (a copy of the robot file), written before the first trial.
+The learned state of each set is on disk after every finished trial (`<set>/learned.json` and
+`theta_KK.npy`), and `summary.json` holds the iterations run so far. A resumed run reads all of it,
+reruns nothing that finished, and continues each set at its k_next with theta_{k_next}: a trip, a
+signal or a crash costs the trial it happened in, not the learning before it."""
+
+from __future__ import annotations
+
+import json
+import shutil
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+from .config.base import ConfigError
+from .persist import atomic_write_bytes, load_learned
+
+EXPERIMENT_FILE = "experiment.yaml"
+ROBOT_FILE = "robot.yaml"
+# flags that would change the experiment being continued
+_FIXED = {"set_keys": "--set", "tau_f": "--tau-f", "duration": "--duration", "reset": "--reset",
+          "inject": "--inject"}
+
+
+@dataclass
+class SetState:
+    """What a set had done: its iterations, where (9) froze it, and the learned state to go on
+    from (k_next, theta_{k_next}, the law C_{k_next} and sup|w| so far); k_next = 0 if nothing was
+    learned yet."""
+
+    iterations: list
+    frozen_at: int | None
+    k_next: int = 0
+    theta: np.ndarray | None = None
+    law_next: str = "-"
+    sup_w_history: list | None = None
+    trips: list | None = None
+
+
+def save_run_definition(out_dir: Path, exp, sets, robot_source: str) -> None:
+    """experiment.yaml + robot.yaml in the run directory: what --resume reloads."""
+    data = exp.model_copy(update={"sets": list(sets)}).model_dump(mode="json")
+    data["robot"] = ROBOT_FILE
+    shutil.copyfile(robot_source, out_dir / ROBOT_FILE)
+    atomic_write_bytes(out_dir / EXPERIMENT_FILE, yaml.safe_dump(data, sort_keys=False).encode())
+
+
+def resume_arguments(args) -> None:
+    """Point args at the run being continued; refuse flags that would change its experiment."""
+    run_dir = Path(args.resume)
+    if not (run_dir / EXPERIMENT_FILE).exists() or not (run_dir / "summary.json").exists():
+        raise ConfigError(f"--resume {run_dir}: not a run directory of this version (no "
+                          f"{EXPERIMENT_FILE} and summary.json)")
+    given = [flag for attr, flag in _FIXED.items() if getattr(args, attr, None)]
+    if given:
+        raise ConfigError(f"--resume continues the experiment of {run_dir} as it was defined; "
+                          f"{', '.join(given)} would change it (only --iterations may raise the "
+                          "number of trials)")
+    if args.out is not None and Path(args.out).resolve() != run_dir.resolve():
+        raise ConfigError("--resume writes into the run directory it continues; drop --out")
+    args.config = run_dir / EXPERIMENT_FILE
+    args.out = run_dir
+
+
+def load_state(run_dir: Path, sets, theta_star: float) -> dict[str, SetState]:
+    """The state of every set of run_dir that did anything."""
+    summary = json.loads((Path(run_dir) / "summary.json").read_text())
+    done = {s["name"]: s for s in summary.get("sets", [])}
+    state = {}
+    for tset in sets:
+        if tset.name not in done:
+            continue
+        s = done[tset.name]
+        st = SetState(list(s["iterations"]), s.get("frozen_at"), trips=list(s.get("trips", [])))
+        set_dir = Path(run_dir) / tset.name
+        if (set_dir / "learned.json").exists():
+            k_next, theta, record = load_learned(set_dir)
+            if abs(record["theta_star"] - theta_star) > 1e-12 * max(1.0, abs(theta_star)):
+                raise ConfigError(f"--resume: theta* is {theta_star:.6g} now, "
+                                  f"{record['theta_star']:.6g} in {set_dir}")
+            st.k_next, st.theta = k_next, theta
+            st.law_next, st.sup_w_history = record["law_next"], list(record["sup_w_history"])
+        # iterations past the learned state (a tripped trial) are rerun, not kept twice
+        st.iterations = [r for r in st.iterations if r["k"] < st.k_next]
+        state[tset.name] = st
+    return state

@@ -1,0 +1,78 @@
+"""`ailc-hw run --resume RUN_DIR`: a stopped run goes on from its last learned theta, and ends
+exactly where an uninterrupted run ends."""
+
+import json
+
+import pytest
+
+from ailc_hw.cli import main
+
+COMMON = ["run", "--duration", "2", "--tau-f", "0", "--quiet"]
+
+
+def e_sums(run_dir):
+    s = json.loads((run_dir / "summary.json").read_text())
+    return [r.get("e_sum") for r in s["sets"][0]["iterations"]], s
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory):
+    out = tmp_path_factory.mktemp("whole") / "run"
+    assert main(COMMON + ["--iterations", "4", "--no-log", "--out", str(out)]) == 0
+    return e_sums(out)[0]
+
+
+def test_more_iterations_continue_bit_for_bit(tmp_path, uninterrupted):
+    out = tmp_path / "run"
+    assert main(COMMON + ["--iterations", "2", "--out", str(out)]) == 0
+    assert main(["run", "--resume", str(out), "--iterations", "4", "--quiet"]) == 0
+    got, summary = e_sums(out)
+    assert got == uninterrupted  # trials 2 and 3 start from theta_2 on disk, as if never stopped
+    assert summary["resumed_from"] == {"tau_f_0": 2}
+    index = json.loads((out / "index.json").read_text())["trials"]
+    assert [t["k"] for t in index] == [0, 1, 2, 3]
+    assert main(["replay", str(out)]) == 0
+
+
+def test_a_run_interrupted_mid_trial_reruns_that_trial_only(tmp_path, monkeypatch, uninterrupted):
+    from ailc_hw import trial
+
+    original = trial.TrialController.cycle
+    calls = {"n": 0}
+
+    def interrupted(self, i, t, q, tau):
+        calls["n"] += 1
+        if calls["n"] == 2001 + 2001 + 700:  # trial 2, cycle ~700 (warm-ups included)
+            raise KeyboardInterrupt
+        return original(self, i, t, q, tau)
+
+    out = tmp_path / "run"
+    monkeypatch.setattr(trial.TrialController, "cycle", interrupted)
+    assert main(COMMON + ["--iterations", "4", "--no-log", "--out", str(out)]) == 130
+    monkeypatch.setattr(trial.TrialController, "cycle", original)
+    done, _ = e_sums(out)
+    assert done == uninterrupted[:2]  # trials 0 and 1 learned; trial 2 was cut
+    assert main(["run", "--resume", str(out), "--quiet", "--no-log"]) == 0
+    got, summary = e_sums(out)
+    assert got == uninterrupted
+    assert summary["ended"] == "completed" and summary["resumed_from"] == {"tau_f_0": 2}
+    assert "resumed at k=2" in (out / "session.log").read_text()
+
+
+@pytest.mark.parametrize("extra, message", [
+    (["--set", "learning.v0=0.1"], "--set would change it"),
+    (["--tau-f", "1"], "--tau-f would change it"),
+    (["--out", "elsewhere"], "drop --out"),
+])
+def test_resume_refuses_what_would_change_the_experiment(tmp_path, capsys, extra, message):
+    out = tmp_path / "run"
+    assert main(COMMON + ["--iterations", "1", "--duration", "1", "--no-log", "--out", str(out)]) == 0
+    before = (out / "summary.json").read_text()
+    assert main(["run", "--resume", str(out)] + extra) == 2
+    assert message in capsys.readouterr().err
+    assert (out / "summary.json").read_text() == before  # refused before anything ran
+
+
+def test_resume_of_a_directory_that_is_not_a_run(tmp_path, capsys):
+    assert main(["run", "--resume", str(tmp_path)]) == 2
+    assert "not a run directory" in capsys.readouterr().err
