@@ -76,3 +76,19 @@ def test_resume_refuses_what_would_change_the_experiment(tmp_path, capsys, extra
 def test_resume_of_a_directory_that_is_not_a_run(tmp_path, capsys):
     assert main(["run", "--resume", str(tmp_path)]) == 2
     assert "not a run directory" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("preset", ["paper.yaml", "paper-literal.yaml"])
+def test_the_saved_run_definition_reloads_to_the_same_experiment(tmp_path, preset):
+    from ailc_hw.config.experiment import load_experiment
+    from ailc_hw.resume import save_run_definition
+
+    from helpers import CONFIGS
+
+    exp, robot = load_experiment(CONFIGS / preset, {"plant.faults": [
+        {"kind": "nan_encoder", "trial": 1, "cycle": 5, "duration_cycles": 1, "joint": 2,
+         "value": 0.0}]})
+    save_run_definition(tmp_path, exp, exp.sets, robot.source)
+    again, robot2 = load_experiment(tmp_path / "experiment.yaml")
+    assert again.model_dump() == exp.model_copy(update={"robot": "robot.yaml"}).model_dump()
+    assert robot2.config == robot.config
