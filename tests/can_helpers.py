@@ -1,6 +1,7 @@
 """Driver + emulated bridge on a virtual channel of its own, for the CAN tests."""
 
 import itertools
+from contextlib import contextmanager
 from pathlib import Path
 
 import can
@@ -56,3 +57,14 @@ def rig(tmp_path, name, faults=(), drive="lockstep", calibrate=True, exp_overrid
         drv.calibrate()
         drv.close()
     return exp, robot, drv, emu, sniffer
+
+
+@contextmanager
+def rigged(tmp_path, name, **kw):
+    """rig(...) as a context: the driver's bus and the sniffer are released on every way out."""
+    exp, robot, drv, emu, sniffer = rig(tmp_path, name, **kw)
+    try:
+        yield exp, robot, drv, emu, sniffer
+    finally:
+        drv.release()
+        sniffer.close()

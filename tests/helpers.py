@@ -66,3 +66,21 @@ def session(tmp_path, overrides=None, robot_edit=None, tau_f=0.0, pacing="none",
 def fault(kind, trial=0, cycle=200, duration=1, joint=1, value=0.0):
     return {"kind": kind, "trial": trial, "cycle": cycle, "duration_cycles": duration,
             "joint": joint, "value": value}
+
+
+def raise_in_cycle(monkeypatch, at_call: int, exc: BaseException):
+    """Make the at_call-th call of the trial cycle (warm-ups counted) raise exc. Returns a function
+    that puts the real cycle back."""
+    from ailc_hw import trial
+
+    original = trial.TrialController.cycle
+    calls = {"n": 0}
+
+    def cycle(self, i, t, q, tau):
+        calls["n"] += 1
+        if calls["n"] == at_call:
+            raise exc
+        return original(self, i, t, q, tau)
+
+    monkeypatch.setattr(trial.TrialController, "cycle", cycle)
+    return lambda: monkeypatch.setattr(trial.TrialController, "cycle", original)

@@ -10,7 +10,7 @@ from ailc_hw.hal import HALError, HALState, HALTimeout
 from drivers.a465_bridge import protocol as p
 from drivers.a465_bridge.backend import BridgeFault, CanBridgeBackend
 
-from can_helpers import CONFIGS, can_cfg, rig
+from can_helpers import CONFIGS, can_cfg, rig, rigged
 
 DBC = cantools.database.load_file(str(CONFIGS / "a465-bridge.dbc"))
 
@@ -25,8 +25,7 @@ def cmd_torques(m):
 
 
 def test_handshake_boot_to_enabled_and_back_never_torque_before_enabled(tmp_path):
-    exp, robot, drv, emu, sniff = rig(tmp_path, "handshake")
-    try:
+    with rigged(tmp_path, "handshake") as (exp, robot, drv, emu, sniff):
         drv.open()
         assert drv.bridge_state == p.DISABLED and drv.state is HALState.OPEN
         with pytest.raises(HALError):
@@ -42,9 +41,6 @@ def test_handshake_boot_to_enabled_and_back_never_torque_before_enabled(tmp_path
         assert emu.state == p.DISABLED and np.all(emu.applied == 0)
         drv.close()
         frames = sniff.drain()
-    finally:
-        drv.release()
-        sniff.close()
     first_enabled = next(i for i, s in state_of(frames) if s == p.ENABLED)
     for m in frames[:first_enabled]:
         if m.arbitration_id in (0x100, 0x101):
@@ -111,9 +107,8 @@ def run_cycles_until_trip(drv, robot, cycles=200):
     ("silent", 5, "missed_cycles", True),
 ])
 def test_feedback_faults_are_counted_or_trip_within_k_cycles(tmp_path, kind, count, counter, trips):
-    exp, robot, drv, emu, sniff = rig(tmp_path, kind, faults=[{"kind": kind, "at": 40,
-                                                               "count": count}])
-    try:
+    with rigged(tmp_path, kind, faults=[{"kind": kind, "at": 40,
+                                         "count": count}]) as (exp, robot, drv, emu, sniff):
         drv.open()
         drv.set_state(np.radians(exp.reference.ik_seed_deg), np.zeros(6))
         drv.enable()
@@ -133,9 +128,6 @@ def test_feedback_faults_are_counted_or_trip_within_k_cycles(tmp_path, kind, cou
         else:
             assert tripped_at is None
         assert np.all(emu.applied == 0) and emu.state == p.DISABLED
-    finally:
-        drv.release()
-        sniff.close()
 
 
 @pytest.mark.parametrize("kind, value, match", [
@@ -143,9 +135,8 @@ def test_feedback_faults_are_counted_or_trip_within_k_cycles(tmp_path, kind, cou
     ("error_frame", 0x40, "bus-off"),
 ])
 def test_bridge_fault_and_bus_off_trip_in_the_same_cycle(tmp_path, kind, value, match):
-    exp, robot, drv, emu, sniff = rig(tmp_path, kind, faults=[{"kind": kind, "at": 30,
-                                                               "value": value}])
-    try:
+    with rigged(tmp_path, kind, faults=[{"kind": kind, "at": 30,
+                                         "value": value}]) as (exp, robot, drv, emu, sniff):
         drv.open()
         drv.set_state(np.radians(exp.reference.ik_seed_deg), np.zeros(6))
         drv.enable()
@@ -154,14 +145,10 @@ def test_bridge_fault_and_bus_off_trip_in_the_same_cycle(tmp_path, kind, value, 
         assert drv.counters["cycles"] <= 30 + 1 + 10  # the handshake's exchanges included
         drv.close()
         assert np.all(emu.applied == 0)
-    finally:
-        drv.release()
-        sniff.close()
 
 
 def test_error_passive_frame_trips(tmp_path):
-    exp, robot, drv, emu, sniff = rig(tmp_path, "passive")
-    try:
+    with rigged(tmp_path, "passive") as (exp, robot, drv, emu, sniff):
         drv.open()
         drv.enable()
         import can
@@ -171,16 +158,12 @@ def test_error_passive_frame_trips(tmp_path):
         with pytest.raises(BridgeFault, match="error-passive"):
             run_cycles_until_trip(drv, robot, 5)
         drv.close()
-    finally:
-        drv.release()
-        sniff.close()
 
 
 def test_malformed_and_unexpected_frames_never_crash(tmp_path):
     import can
 
-    exp, robot, drv, emu, sniff = rig(tmp_path, "garbage")
-    try:
+    with rigged(tmp_path, "garbage") as (exp, robot, drv, emu, sniff):
         drv.open()
         drv.enable()
         for m in (can.Message(arbitration_id=0x110, data=b"\x01\x02"),  # short FB
@@ -191,27 +174,19 @@ def test_malformed_and_unexpected_frames_never_crash(tmp_path):
         run_cycles_until_trip(drv, robot, 20)
         assert drv.counters["malformed_frames"] == 3 and drv.counters["unexpected_ids"] == 1
         drv.close()
-    finally:
-        drv.release()
-        sniff.close()
 
 
 def test_enable_refused_without_calibration(tmp_path):
-    exp, robot, drv, emu, sniff = rig(tmp_path, "nocal", calibrate=False)
-    try:
+    with rigged(tmp_path, "nocal", calibrate=False) as (exp, robot, drv, emu, sniff):
         drv.open()
         with pytest.raises(HALError, match="no calibration .* run `ailc-hw calibrate --backend can`"):
             drv.enable()
         assert emu.state == p.DISABLED
         drv.close()
-    finally:
-        drv.release()
-        sniff.close()
 
 
 def test_enable_refused_after_a_bridge_reboot(tmp_path):
-    exp, robot, drv, emu, sniff = rig(tmp_path, "reboot")
-    try:
+    with rigged(tmp_path, "reboot") as (exp, robot, drv, emu, sniff):
         drv.open()  # a session moves the arm away from the calibration pose and closes cleanly
         drv.set_state(np.radians(exp.reference.ik_seed_deg), np.zeros(6))
         drv.enable()
@@ -229,22 +204,18 @@ def test_enable_refused_after_a_bridge_reboot(tmp_path):
         with pytest.raises(HALError, match="BOOT heartbeat"):
             drv.enable()
         drv.close()
-    finally:
-        drv.release()
-        sniff.close()
 
 
 def test_watchdog_of_the_real_time_bridge(tmp_path):
     import time
 
     # a thread answers: give it time on a busy 2-core host (the watchdog is what is under test)
-    exp, robot, drv, emu, sniff = rig(tmp_path, "watchdog", drive="thread", receive_timeout_us=50000,
-                                      max_missed_cycles=50)
-    assert emu.watchdog_s == 0.005  # the spec's 5 ms
-    # a loaded CI host can stall the test thread for >5 ms between two pairs, which trips the real
-    # watchdog before the silence under test: widen it here, keep the logic
-    emu.watchdog_s = 0.25
-    try:
+    with rigged(tmp_path, "watchdog", drive="thread", receive_timeout_us=50000,
+                max_missed_cycles=50) as (exp, robot, drv, emu, sniff):
+        assert emu.watchdog_s == 0.005  # the spec's 5 ms
+        # a loaded CI host can stall the test thread for >5 ms between two pairs, which trips the
+        # real watchdog before the silence under test: widen it here, keep the logic
+        emu.watchdog_s = 0.25
         drv.open()
         drv.enable()
         q = np.zeros(6)
@@ -261,9 +232,6 @@ def test_watchdog_of_the_real_time_bridge(tmp_path):
             drv.read_encoders(q)
         drv.close()
         assert np.all(emu.applied == 0)
-    finally:
-        drv.release()
-        sniff.close()
 
 
 def test_short_experiment_through_can_matches_the_sim_backend(tmp_path):

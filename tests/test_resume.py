@@ -35,21 +35,12 @@ def test_more_iterations_continue_bit_for_bit(tmp_path, uninterrupted):
 
 
 def test_a_run_interrupted_mid_trial_reruns_that_trial_only(tmp_path, monkeypatch, uninterrupted):
-    from ailc_hw import trial
-
-    original = trial.TrialController.cycle
-    calls = {"n": 0}
-
-    def interrupted(self, i, t, q, tau):
-        calls["n"] += 1
-        if calls["n"] == 2001 + 2001 + 700:  # trial 2, cycle ~700 (warm-ups included)
-            raise KeyboardInterrupt
-        return original(self, i, t, q, tau)
+    from helpers import raise_in_cycle
 
     out = tmp_path / "run"
-    monkeypatch.setattr(trial.TrialController, "cycle", interrupted)
+    restore = raise_in_cycle(monkeypatch, 2001 + 2001 + 700, KeyboardInterrupt())  # trial 2
     assert main(COMMON + ["--iterations", "4", "--no-log", "--out", str(out)]) == 130
-    monkeypatch.setattr(trial.TrialController, "cycle", original)
+    restore()
     done, _ = e_sums(out)
     assert done == uninterrupted[:2]  # trials 0 and 1 learned; trial 2 was cut
     assert main(["run", "--resume", str(out), "--quiet", "--no-log"]) == 0

@@ -17,7 +17,7 @@ from ailc_hw.persist import load_learned
 from ailc_hw.safety import REASONS
 
 from ailc_hw.clock import SimulatedHostClock
-from helpers import CONFIGS, RecordingBackend, fault, session
+from helpers import CONFIGS, RecordingBackend, fault, raise_in_cycle, session
 
 
 def assert_safe_end(s, sim, summary, cause_text, finished_trials):
@@ -163,19 +163,8 @@ def test_continue_after_trip_runs_the_next_trial(tmp_path):
 
 
 def test_exception_inside_the_controller(tmp_path, monkeypatch):
-    from ailc_hw import trial
-
     s, _, sim, sets = session(tmp_path)
-    original = trial.TrialController.cycle
-    calls = {"n": 0}
-
-    def failing(self, i, t, q, tau):
-        calls["n"] += 1
-        if calls["n"] == 1001 + 500:  # in trial 1
-            raise ZeroDivisionError("bug in a controller")
-        return original(self, i, t, q, tau)
-
-    monkeypatch.setattr(trial.TrialController, "cycle", failing)
+    raise_in_cycle(monkeypatch, 1001 + 500, ZeroDivisionError("bug in a controller"))  # trial 1
     with pytest.raises(ZeroDivisionError):
         s.run(sets)
     summary = s.summary()
@@ -184,19 +173,8 @@ def test_exception_inside_the_controller(tmp_path, monkeypatch):
 
 
 def test_keyboard_interrupt_inside_the_cycle(tmp_path, monkeypatch):
-    from ailc_hw import trial
-
     s, _, sim, sets = session(tmp_path)
-    original = trial.TrialController.cycle
-    calls = {"n": 0}
-
-    def interrupted(self, i, t, q, tau):
-        calls["n"] += 1
-        if calls["n"] == 1500:
-            raise KeyboardInterrupt
-        return original(self, i, t, q, tau)
-
-    monkeypatch.setattr(trial.TrialController, "cycle", interrupted)
+    raise_in_cycle(monkeypatch, 1500, KeyboardInterrupt())
     summary = s.run(sets)
     assert summary["end_cause"] == {"reason": "KeyboardInterrupt"}
     assert_safe_end(s, sim, summary, "KeyboardInterrupt", 1)
