@@ -58,6 +58,7 @@ class BuildRequest:
 
 
 _CAN = "ailc_hw.drivers.a465_bridge"
+_HIL = "ailc_hw.drivers.quanser_hil"
 REGISTRY: dict[str, Entry] = {e.name: e for e in (
     Entry("sim", "the analytic A465 simulation (no hardware)", "ailc_hw.sim.factory:build"),
     Entry("can", "the A465 CAN bridge over any python-can interface (--bridge sim: an emulated "
@@ -78,6 +79,23 @@ REGISTRY: dict[str, Entry] = {e.name: e for e in (
               Option("--calibration", "calibration", "calibration file (default: can.yaml "
                      "calibration_file; with --bridge sim one is taken in-process into the run "
                      "directory)"),
+          )),
+    Entry("quanser", "the A465 on a Quanser HIL board, paced by the board's clock (the paper's rig;"
+          " needs the Quanser SDK; --board sim: the board emulator)", f"{_HIL}.factory:build",
+          f"{_HIL}.config:QuanserConfig", "quanser", (
+              Option("--quanser-config", "config", "Quanser backend file (default: the shipped "
+                     "quanser.yaml)"),
+              Option("--board", "board", "sim: the board emulator backed by the analytic plant "
+                     "(the whole backend, no board, no SDK)", choices=("sim",)),
+              Option("--board-clock", "board_clock", "with --board sim: virtual (default: as fast "
+                     "as the host computes) or wall (the emulated board keeps real time)",
+                     choices=("virtual", "wall")),
+              Option("--board-fault", "board_faults", "with --board sim: CALL:AFTER:CODE (that "
+                     "HIL call raises HILError(-CODE) after AFTER successful calls) or "
+                     "estop:SAMPLE / limit:SAMPLE (repeatable)", repeat=True),
+              Option("--quanser-calibration", "calibration", "calibration file (default: "
+                     "quanser.yaml calibration_file; with --board sim one is taken in-process "
+                     "into the run directory)"),
           )),
 )}
 NAMES = tuple(REGISTRY)

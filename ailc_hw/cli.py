@@ -109,9 +109,10 @@ def cmd_calibrate(args, out) -> int:
 
     exp, robot = load_experiment(resolve(args.config))
     options = backend_options(args, args.backend)
-    if options.get("bridge") == "sim" and not options.get("calibration"):
-        raise ConfigError("--bridge sim: give --calibration FILE (an emulated bridge lives only in "
-                          "this process)")
+    emulated = options.get("bridge") == "sim" or options.get("board") == "sim"
+    if emulated and not options.get("calibration"):
+        raise ConfigError("an emulated device lives only in this process: give the backend's "
+                          "calibration FILE option")
     backend = build(args.backend, exp, robot, Path("."), None, options)
     try:
         if not backend.calibratable:

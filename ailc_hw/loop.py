@@ -126,6 +126,7 @@ def run_cycles(backend, cycle, slots: int, period_s: float, pacing: str, timing:
     timing.failed_io = False
     t0 = now_ns()
     i = 0
+    base = 0
     code = 0
     cycles = 0
     misses = 0
@@ -148,7 +149,9 @@ def run_cycles(backend, cycle, slots: int, period_s: float, pacing: str, timing:
             last = i
             break
         if board:  # the device's clock decides the slot: the samples it skipped were missed
-            slot = backend.sample_index
+            if i == 0:  # counted from this run's first sample (a reset move may have run before)
+                base = backend.sample_index
+            slot = backend.sample_index - base
             if slot > i:
                 skipped = min(slot, slots) - i
                 misses += skipped

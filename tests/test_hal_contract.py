@@ -30,6 +30,8 @@ class Rig:
     # what the device does on its own once the host falls silent (a lost bus: the zero command
     # cannot reach it), before its applied torque is judged
     after_silence: Callable[[], None] = lambda: None
+    # hardware pacing on a simulated host: the device's clock follows that host's clock
+    follow_clock: Callable[[object], None] = lambda clock: None
 
 
 def _sim(tmp_path, monkeypatch, pacing):
@@ -41,7 +43,11 @@ def _sim(tmp_path, monkeypatch, pacing):
             raise OSError(5, "Input/output error")
         monkeypatch.setattr(b, f"_{where}", fail)
 
-    return Rig(b, lambda: b.last_received.copy(), break_io)
+    def follow(clock):
+        b.faults.clock = clock
+        b._now_ns = clock.now_ns
+
+    return Rig(b, lambda: b.last_received.copy(), break_io, follow_clock=follow)
 
 
 def _can(tmp_path, monkeypatch, pacing):
@@ -70,7 +76,22 @@ def _can(tmp_path, monkeypatch, pacing):
     return Rig(b, lambda: b.emulator.applied.copy(), break_io, watchdog)
 
 
-BUILDERS = {"sim": _sim, "can": _can}
+def _quanser(tmp_path, monkeypatch, pacing):
+    exp, robot = load_experiment(CONFIGS / "paper.yaml")
+    b = backends.build("quanser", exp, robot, tmp_path, pacing, {
+        "board": "sim", "calibration": str(tmp_path / "cal.json")})
+    board = b.board
+
+    def break_io(where):  # the board reports an error on the next task_read / write_analog
+        board.inject("task_read" if where == "read" else "write_analog", 12)
+
+    def follow(clock):
+        board.clock = clock
+
+    return Rig(b, board.applied_torque, break_io, follow_clock=follow)
+
+
+BUILDERS = {"sim": _sim, "can": _can, "quanser": _quanser}
 
 
 def test_every_registered_backend_is_in_this_suite():
@@ -178,8 +199,7 @@ def test_pacing_and_miss_accounting(request, tmp_path, monkeypatch):
             r = build(tmp_path / f"{name}-{pacing}", monkeypatch, pacing)
             b = r.backend
             if pacing == "hardware":
-                b.faults.clock = clock  # the simulated board follows the simulated host
-                b._now_ns = clock.now_ns
+                r.follow_clock(clock)  # the simulated board follows the simulated host
             b.open()
             robot = _placed(b)
             b.enable()

@@ -29,21 +29,21 @@ class Calibration:
     counts_at_calibration: list[int]
     last_counts: list[int]
     created: str
-    bridge: dict
+    bridge: dict  # the device's identity: the CAN bridge's ids, or the Quanser board's type and id
     invalidated: str = ""  # why these offsets can no longer be trusted ("" = valid)
 
     @classmethod
-    def load(cls, path: Path) -> "Calibration":
+    def load(cls, path: Path, backend: str = "can") -> "Calibration":
         path = Path(path).expanduser()
         if not path.exists():
             raise CalibrationError(
-                f"no calibration at {path}: hold the arm at the reference pose (can.yaml "
-                "calibration_pose_deg) and run `ailc-hw calibrate --backend can`")
+                f"no calibration at {path}: hold the arm at the reference pose ({backend}.yaml "
+                f"calibration_pose_deg) and run `ailc-hw calibrate --backend {backend}`")
         try:
             cal = cls(**json.loads(path.read_text()))
         except (ValueError, TypeError) as exc:
             raise CalibrationError(f"{path}: unreadable calibration ({exc}); run `ailc-hw "
-                                   "calibrate --backend can` again") from None
+                                   f"calibrate --backend {backend}` again") from None
         if cal.invalidated:
             raise CalibrationError(f"{path} was invalidated: {cal.invalidated}")
         return cal

@@ -1,0 +1,89 @@
+"""The Quanser backend's settings (configs/quanser.yaml), validated like every config.
+
+Channel numbers are the board's own (0-based, as Quanser numbers them). Each joint names the
+encoder input its motor encoder is wired to and the analog output that drives its amplifier, each
+with a sign for a channel wired the other way round (+1 = as the robot file's directions)."""
+
+from __future__ import annotations
+
+from typing import Annotated, Literal
+
+from pydantic import Field, model_validator
+
+from ailc_hw.config.base import Doc, Strict
+
+# What each board type offers (Quanser's datasheets): encoder inputs, analog outputs, digital I/O
+# lines. A map beyond these is refused before the board is opened.
+BOARD_CHANNELS = {
+    "q8": (8, 8, 32),
+    "q8_usb": (8, 8, 8),
+    "q8_series": (8, 8, 32),
+    "qpid": (8, 8, 56),
+    "qpid_e": (8, 8, 56),
+}
+
+CLOCKS = ("HARDWARE_CLOCK_0", "HARDWARE_CLOCK_1", "HARDWARE_CLOCK_2", "HARDWARE_CLOCK_3",
+          "SYSTEM_CLOCK_1")
+
+
+class JointChannels(Strict):
+    encoder: int = Doc("encoder input channel of this joint's motor encoder", ge=0, le=63)
+    encoder_sign: Literal[1, -1] = Doc("+1, or -1 when the encoder is wired the other way round "
+                                       "(on top of the robot file's encoder_direction)")
+    analog_out: int = Doc("analog output channel that drives this joint's amplifier", ge=0, le=63)
+    analog_sign: Literal[1, -1] = Doc("+1, or -1 when a positive volt turns the joint the "
+                                      "negative way")
+
+
+class QuanserConfig(Strict):
+    board_type: Literal[tuple(BOARD_CHANNELS)] = Doc(
+        "Quanser board type string, as HIL(board_type, board_identifier) takes it")
+    board_identifier: str = Doc("which board of that type: \"0\" for the first, or a serial number")
+    joints: Annotated[list[JointChannels], Field(min_length=1)] = Doc(
+        "one entry per robot joint, in the robot file's order")
+    quadrature: Literal["x1", "x2", "x4"] = Doc(
+        "encoder quadrature mode; the robot file's encoder_counts_per_rev assumes x4")
+    amplifier_range_v: float = Doc("the amplifiers' command input range: outputs are clamped to "
+                                   "+-this many volts", gt=0, le=10)
+    enable_lines: list[int] = Doc("digital outputs that enable the amplifiers", min_length=1)
+    enable_active: Literal["high", "low"] = Doc("the enable lines' active level")
+    estop_lines: list[int] = Doc("digital inputs of the e-stop chain ([] = none wired)")
+    limit_lines: list[int] = Doc("digital inputs of the joint limit switches ([] = none wired)")
+    stop_input_active: Literal["high", "low"] = Doc(
+        "the level at which an e-stop or limit input means stop (low = a broken wire stops too)")
+    watchdog_timeout_periods: float = Doc(
+        "the board's watchdog expires after this many control periods without a reload", ge=2,
+        le=100)
+    watchdog_digital_expiration: Literal["tristate", "low", "high"] = Doc(
+        "what the enable lines become when the watchdog expires; Q8-series boards only allow "
+        "tristate, so the enable inputs need a pull resistor to their inactive level")
+    clock: Literal[CLOCKS] = Doc("the board clock that paces the encoder task")
+    task_buffer_samples: int = Doc(
+        "samples the encoder task buffers; 1 = every read is the newest sample", ge=1, le=10_000)
+    overflow_mode: Literal["overwrite", "error"] = Doc(
+        "overwrite: samples the host had no time for are dropped and counted as missed slots "
+        "(task_get_buffer_overflows); error: Quanser's default, a full buffer trips the run")
+    calibration_file: str = Doc("written by `ailc-hw calibrate --backend quanser` (~ expanded)")
+    calibration_pose_deg: Annotated[list[float], Field(min_length=1)] = Doc(
+        "the documented pose the arm is held at while calibrating [deg]")
+    count_offset: int = Doc(
+        "calibration sets the counters to the pose's counts plus this, so that counters reset by a "
+        "power cycle (near 0) can never pass for calibrated ones", ge=0, le=8_000_000)
+    discontinuity_counts: int = Doc(
+        "counts may differ from the last clean close by at most this (more = the board lost its "
+        "counts, or the arm was moved unpowered)", ge=1, le=8_388_607)
+
+    @model_validator(mode="after")
+    def _channels_fit_the_board(self):
+        n_enc, n_ao, n_dio = BOARD_CHANNELS[self.board_type]
+        enc = [j.encoder for j in self.joints]
+        ao = [j.analog_out for j in self.joints]
+        dio = [*self.enable_lines, *self.estop_lines, *self.limit_lines]
+        for what, used, limit in (("encoder", enc, n_enc), ("analog_out", ao, n_ao),
+                                  ("digital line", dio, n_dio)):
+            if len(set(used)) != len(used):
+                raise ValueError(f"joints: a {what} channel is used twice ({used})")
+            if used and max(used) >= limit:
+                raise ValueError(f"{what} channel {max(used)} does not exist on a "
+                                 f"{self.board_type} ({limit} channels: 0..{limit - 1})")
+        return self
