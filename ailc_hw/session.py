@@ -383,9 +383,7 @@ class Session:
                                                               "type": type(exc).__name__})
             raise
         finally:
-            self.backend.close()
-            self.backend_final = {"state": self.backend.state.value,
-                                  "last_command": self.backend.last_command.tolist()}
+            self.backend_final = self._close_backend()
             if self._telemetry is not None:
                 files = self._telemetry.stop()
                 self.telemetry_report = {"files": len(files), "overflow": self._telemetry.overflow,
@@ -398,6 +396,19 @@ class Session:
             log.removeHandler(handler)
             handler.close()
         return self.summary()
+
+    def _close_backend(self) -> dict:
+        """Close (zero torque, disabled, released); a device that fails to close is recorded, and
+        summary.json is still written."""
+        final = {}
+        try:
+            self.backend.close()
+        except Exception as exc:  # noqa: BLE001 - the state is CLOSED regardless (hal.close)
+            final["close_error"] = f"{type(exc).__name__}: {exc}"
+            log.error("backend close failed: %s", final["close_error"])
+        final.update(state=self.backend.state.value,
+                     last_command=self.backend.last_command.tolist())
+        return final
 
     def _record_end(self, text: str, cause: dict) -> None:
         self.ended = text
