@@ -7,7 +7,7 @@ from __future__ import annotations
 import re
 import reprlib
 from pathlib import Path
-from typing import Annotated, Any, TypeVar
+from typing import Annotated, Any, Literal, TypeVar
 
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
@@ -165,6 +165,8 @@ def reference_markdown(model: type[BaseModel], title: str) -> str:
             args = getattr(ann, "__args__", ()) or ()
             nested = [a for a in (ann, *args) if isinstance(a, type) and issubclass(a, BaseModel)]
             tname = getattr(ann, "__name__", None) or str(ann).replace("typing.", "")
+            if getattr(ann, "__origin__", None) is Literal:  # the allowed values, not "Literal"
+                tname = " \\| ".join(repr(a) for a in args)
             text = _allowed(m, (name,)).replace("|", "\\|")
             out.append(f"| `{key}` | {tname} | {text} |")
             for sub in nested:
