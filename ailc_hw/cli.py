@@ -192,7 +192,10 @@ def cmd_run(args, out) -> int:
             telemetry = Telemetry(out_dir, ref.q.shape[0], robot.n, dash)
             if telemetry.dashboard_uri:
                 out.print(f"dashboard: rerun {telemetry.dashboard_uri}")
+        from .clock import HOST_CLOCK
+
         session = Session(exp, robot, backend, ref, units, theta_star, out_dir, pacing=pacing,
+                          clock=backend.loop_clock or HOST_CLOCK,
                           report=live, harden_realtime=pacing != "none", telemetry=telemetry,
                           resume=state, log_optional=args.log_optional,
                           extra_summary={"backend": args.backend, "config_file": str(args.config),

@@ -57,6 +57,9 @@ class Backend(ABC):
     can_place: bool = False
     #: calibrate() records encoder zero offsets (`ailc-hw calibrate`)
     calibratable: bool = False
+    #: the clock the loop keeps time by; None = the host's. An emulated device on a virtual clock
+    #: hands its own, so that deadlines and read timeouts are judged in the device's time
+    loop_clock = None
 
     def __init__(self, n_joints: int):
         self.n_joints = n_joints
@@ -219,6 +222,7 @@ class ReadonlyBackend(Backend):
         self.name = f"{inner.name} (read-only)"
         self.simulated, self.pacings = inner.simulated, inner.pacings
         self.can_place, self.calibratable = inner.can_place, inner.calibratable
+        self.loop_clock = inner.loop_clock
         self.counts = inner.counts
         self.would_command = np.zeros(inner.n_joints)
         self.writes_suppressed = 0

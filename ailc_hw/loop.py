@@ -5,8 +5,8 @@ Pacing:
 - ``realtime``: sleep until ``spin_us`` before the deadline, then spin (a plain sleep on a stock
   kernel is late by the timer slack; spinning the last ~200 us removes most of it).
 - ``none``: as fast as possible (simulation); lateness is then zero by definition.
-- ``hardware``: the backend's read blocks until fresh data, so the read paces the cycle; lateness
-  is measured against the nominal grid all the same.
+- ``hardware``: the backend's read blocks until the device's next sample, so the read paces the
+  cycle; lateness is when the read came back with it, against the nominal grid.
 
 A late cycle is counted and the slots it overran are skipped: deadlines stay on the grid
 t0 + i * period (the phase is kept) and there is never a burst of catch-up cycles (ros2_control's
@@ -172,9 +172,11 @@ def run_cycles(backend, cycle, slots: int, period_s: float, pacing: str, timing:
                 f"the read took {(b - a) / 1e6:.3f} ms > read_timeout_ms {read_timeout / 1e6:g}"))
             last = i
             break
+        # under board pacing the read waits for the sample: lateness is when it came back
+        late = ((b if board else a) - deadline) if timed else 0
         if stamp is not None:
             stamp[0] = a
-            stamp[1] = a - deadline if timed else 0
+            stamp[1] = late
         code = cycle(i, t, q, tau)
         c = now_ns()
         try:
@@ -184,7 +186,7 @@ def run_cycles(backend, cycle, slots: int, period_s: float, pacing: str, timing:
             _end_on_failure(write, tau, timing, exc)
         d = now_ns()
         start_ns[i] = a
-        lateness[i] = a - deadline if timed else 0
+        lateness[i] = late
         read_ns[i] = b - a
         compute_ns[i] = c - b
         write_ns[i] = d - c

@@ -26,6 +26,8 @@ class SimulatedQuanserBackend(QuanserHILBackend):
     def __init__(self, robot, cfg, rate_hz, board: EmulatedBoard, calibration_path):
         super().__init__(robot, cfg, rate_hz, board.api(), calibration_path)
         self.board = board
+        if isinstance(board.clock, SimulatedHostClock):  # a virtual board: the loop keeps its time
+            self.loop_clock = board.clock
 
     def set_state(self, q, qd) -> None:
         self.board.plant.set_state(q, qd)

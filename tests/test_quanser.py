@@ -295,3 +295,22 @@ def test_quanser_through_the_emulator_matches_the_sim_backend(tmp_path):
         assert len(a) == len(c) == 3
         np.testing.assert_allclose(c, a, rtol=1e-9)
     assert runs["quanser"]["pacing"] == "hardware"
+    # the loop kept the virtual board's time: each read came back at its sample, a few us late
+    for it in runs["quanser"]["sets"][0]["iterations"]:
+        assert it["deadline_misses"] == 0 and 0 <= it["lateness_us_max"] < 100
+
+
+def test_volts_are_clamped_to_the_amplifier_range_and_nan_is_refused(tmp_path):
+    b, board, robot = _rig(tmp_path)
+    b.open()
+    b.enable()
+    q = np.zeros(6)
+    b.read_encoders(q)
+    b.write_torques(np.array([500.0, -500.0, 0, 0, 0, 1.0]))
+    assert board.analog_out[:2].tolist() == [10.0, -10.0] and b.clamp_count == 2
+    assert board.analog_out[5] == pytest.approx(1.0 / (101 * 0.1))  # G kt ka volts per N m
+    b.read_encoders(q)
+    with pytest.raises(HALError, match="non-finite"):
+        b.write_torques(np.array([np.nan, 0, 0, 0, 0, 0]))
+    assert b.state is HALState.FAULT and _safe(board)
+    b.close()

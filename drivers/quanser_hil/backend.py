@@ -264,12 +264,12 @@ class QuanserHILBackend(Backend):
     def _write(self, tau: np.ndarray) -> None:
         v = self.volts
         np.multiply(tau, self._v_per_nm, out=v)
-        np.isfinite(v, out=self._flag)
-        if not self._flag.all():
-            raise HALError("non-finite torque command refused")
         np.abs(v, out=self._abs)
-        np.greater(self._abs, self._range, out=self._flag)
-        if self._flag.any():
+        if not self._abs.max() <= self._range:  # beyond the range, or NaN (never <= anything)
+            np.isfinite(v, out=self._flag)
+            if not self._flag.all():
+                raise HALError("non-finite torque command refused")
+            np.greater(self._abs, self._range, out=self._flag)
             self.clamp_count += int(np.count_nonzero(self._flag))
             self.counters["analog_clamps"] += 1
             np.clip(v, -self._range, self._range, out=v)
