@@ -71,11 +71,13 @@ REGISTRY: dict[str, Entry] = {e.name: e for e in (
               Option("--can-bitrate", "bitrate", "nominal bitrate [bit/s]", int,
                      config_key="bitrate"),
               Option("--bridge", "bridge", "sim: an emulated bridge backed by the analytic plant on"
-                     " a virtual bus (the whole CAN path, no hardware)", choices=("sim",)),
-              Option("--bridge-fault", "bridge_faults", "with --bridge sim: inject drop_feedback,"
-                     " delay_feedback, stale_seq, corrupt_dlc, silent, fault (VALUE = fault code) "
-                     "or error_frame (VALUE = error id) at CMD_B number AT (repeatable; "
-                     "KIND:AT[:COUNT[:VALUE]])", repeat=True),
+                     " a virtual bus (the whole CAN path, no hardware); firmware: the same, with "
+                     "the bridge firmware's own C protocol engine (compiled with cc on first use)",
+                     choices=("sim", "firmware")),
+              Option("--bridge-fault", "bridge_faults", "with --bridge sim|firmware: inject "
+                     "drop_feedback, delay_feedback, stale_seq, corrupt_dlc, silent, estop, fault "
+                     "(VALUE = fault code) or error_frame (VALUE = error id) at CMD_B number AT "
+                     "(repeatable; KIND:AT[:COUNT[:VALUE]])", repeat=True),
               Option("--calibration", "calibration", "calibration file (default: can.yaml "
                      "calibration_file; with --bridge sim one is taken in-process into the run "
                      "directory)"),

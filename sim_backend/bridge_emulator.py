@@ -30,14 +30,15 @@ from .backend import SimBackend
 class BridgeFault:
     """An injected bridge fault: kind at pair index `at` for `count` pairs."""
 
-    kind: str  # drop_feedback, delay_feedback, stale_seq, corrupt_dlc, silent, fault, error_frame
+    kind: str  # drop_feedback, delay_feedback, stale_seq, corrupt_dlc, silent, fault, error_frame,
+    # estop (the bridge's e-stop input is active)
     at: int  # index of the CMD_B frame (counted from power-up) it starts at
     count: int = 1
     value: int = 0  # fault code for `fault`, error-frame id for `error_frame`
 
 
 FAULT_KINDS = ("drop_feedback", "delay_feedback", "stale_seq", "corrupt_dlc", "silent", "fault",
-               "error_frame")
+               "error_frame", "estop")
 
 
 def parse_bridge_fault(spec: str) -> BridgeFault:
@@ -62,7 +63,9 @@ def parse_bridge_fault(spec: str) -> BridgeFault:
 
 class BridgeEmulator:
     def __init__(self, bus: can.BusABC, sim: SimBackend, ids: p.Ids = p.Ids(),
-                 watchdog_s: float | None = 0.005, heartbeat_s: float = 0.1, faults=()):
+                 watchdog_s: float | None = 0.005, heartbeat_s: float = 0.1, faults=(),
+                 now=time.monotonic):
+        self.now = now  # the bridge's clock (a test's own, for a recorded exchange)
         self.bus = bus
         self.sim = sim
         self.ids = ids
@@ -82,7 +85,7 @@ class BridgeEmulator:
         self._was_enabled = False
         self._q = np.zeros(6)
         self._zero_counts = np.zeros(6, np.int64)
-        self._last_pair = time.monotonic()
+        self._last_pair = self.now()
         self._last_hb = -np.inf
         self._delayed: list[can.Message] = []
         self.sent: list[can.Message] = []  # every frame this bridge sent (for tests)
@@ -103,7 +106,7 @@ class BridgeEmulator:
         self.state = p.DISABLED
         self.fault = 0
         self.applied[:] = 0.0
-        self._last_pair = time.monotonic()
+        self._last_pair = self.now()
         self._heartbeat(force=True)
 
     def counts(self) -> np.ndarray:
@@ -123,7 +126,7 @@ class BridgeEmulator:
 
     def _watchdog(self) -> None:
         if (self.watchdog_s is not None and self.state == p.ENABLED
-                and time.monotonic() - self._last_pair > self.watchdog_s):
+                and self.now() - self._last_pair > self.watchdog_s):
             self._enter_fault(1)
 
     def start_thread(self) -> None:
@@ -158,7 +161,7 @@ class BridgeEmulator:
         self.bus.send(msg)
 
     def _heartbeat(self, force: bool = False) -> None:
-        now = time.monotonic()
+        now = self.now()
         if self._active("silent"):
             return
         if force or now - self._last_hb >= self.heartbeat_s:
@@ -178,8 +181,8 @@ class BridgeEmulator:
         self.received += 1
         if msg.is_error_frame or msg.arbitration_id not in (self.ids.cmd_a, self.ids.cmd_b):
             return
-        if msg.dlc != 8:
-            return
+        if msg.dlc != 8 or msg.data[7] & p.CTRL_RESERVED:
+            return  # malformed: never acted on
         t1, t2, t3, seq, ctrl = p.CMD.unpack_from(msg.data, 0)
         if msg.arbitration_id == self.ids.cmd_a:
             self._a = (seq, ctrl, (t1, t2, t3))
@@ -196,9 +199,11 @@ class BridgeEmulator:
             self._feedback(seq)  # answered with the CMD_B's seq; previous torques kept
             return
         self.seq_errors = 0
-        self._last_pair = time.monotonic()
+        self._last_pair = self.now()
         raw = np.array(self._a[2] + (t1, t2, t3), float) * p.TORQUE_LSB_NM
         self._transition(ctrl)
+        if self._active("estop") and self.state != p.FAULT:
+            self._enter_fault(6)
         injected = self._active("fault")
         if injected and self.state != p.FAULT:
             self._enter_fault(injected.value or 3)
@@ -224,7 +229,7 @@ class BridgeEmulator:
         self._prev_ctrl = ctrl
         self._was_enabled = self.state == p.ENABLED
         if self.state == p.FAULT:
-            if rising_reset:
+            if rising_reset and not self._active("estop") and not self._active("fault"):
                 self.state = p.DISABLED
                 self.fault = 0
                 self._emcy(0x0000)

@@ -52,16 +52,21 @@ class SimulatedBridgeBackend(CanBridgeBackend):
 
 
 def simulated_can(robot, exp, cfg, channel: str, calibration_path, drive: str = "lockstep",
-                  bridge_faults=(), watchdog_s: float = 0.005):
-    """Build (driver, emulator) on a python-can virtual channel; the bridge is powered up."""
+                  bridge_faults=(), watchdog_s: float = 0.005, engine: str = "python"):
+    """Build (driver, emulator) on a python-can virtual channel; the bridge is powered up. engine
+    "firmware": the bridge's protocol is the firmware's C core (FirmwareBridge)."""
     ids = p.Ids(cfg.base_id, cfg.node_id)
     dt = 1.0 / exp.rate_hz
     sim = SimBackend(robot, exp.plant, dt, clock="virtual" if drive == "lockstep" else "wall")
     bridge_bus = can.Bus(interface="virtual", channel=channel)
     host_bus = can.Bus(interface="virtual", channel=channel)
-    emulator = BridgeEmulator(bridge_bus, sim, ids, heartbeat_s=cfg.heartbeat_period_ms / 1e3,
-                              watchdog_s=None if drive == "lockstep" else watchdog_s,
-                              faults=bridge_faults)
+    if engine == "firmware":
+        from .firmware_bridge import FirmwareBridge as Emulator
+    else:
+        Emulator = BridgeEmulator
+    emulator = Emulator(bridge_bus, sim, ids, heartbeat_s=cfg.heartbeat_period_ms / 1e3,
+                        watchdog_s=None if drive == "lockstep" else watchdog_s,
+                        faults=bridge_faults)
     emulator.power_up()
     if drive == "lockstep":
         host_bus = LockstepBus(host_bus, emulator)
@@ -83,7 +88,8 @@ def build_emulated(request, cfg):
     drive = "lockstep" if request.pacing in (None, "none") else "thread"
     faults = [parse_bridge_fault(s) for s in opts.get("bridge_faults") or []]
     driver, _ = simulated_can(request.robot, request.exp, cfg, cfg.channel, path, drive=drive,
-                              bridge_faults=faults)
+                              bridge_faults=faults,
+                              engine="firmware" if opts.get("bridge") == "firmware" else "python")
     driver.open()
     driver.hold_arm_at(np.radians(cfg.calibration_pose_deg))
     driver.calibrate()

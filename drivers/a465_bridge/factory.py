@@ -11,7 +11,7 @@ from .backend import CanBridgeBackend
 
 def build(request):
     cfg, opts = request.config, request.options
-    if opts.get("bridge") == "sim":
+    if opts.get("bridge") in ("sim", "firmware"):
         from ailc_hw.sim.can_sim import build_emulated
 
         # the emulated bridge lives on python-can's virtual bus, on a channel of this process's
@@ -20,6 +20,7 @@ def build(request):
         return build_emulated(request, cfg.model_copy(update={"interface": "virtual",
                                                               "channel": channel}))
     if opts.get("bridge_faults"):
-        raise ValueError("--bridge-fault needs --bridge sim (faults are injected into the emulator)")
+        raise ValueError("--bridge-fault needs --bridge sim or firmware (faults are injected into "
+                         "the emulator)")
     return CanBridgeBackend(request.robot, cfg, request.exp.rate_hz,
                             calibration_path=opts.get("calibration"))

@@ -18,6 +18,7 @@ EMCY_BASE, HEARTBEAT_BASE = 0x080, 0x700
 
 # ctrl bits (CMD byte 7)
 CTRL_ENABLE, CTRL_FAULT_RESET, CTRL_QUICK_STOP = 0x01, 0x02, 0x04
+CTRL_RESERVED = 0xF8  # bits 3-7: must be 0; a command with any set is malformed
 # bridge states
 BOOT, DISABLED, ENABLED, FAULT = 0, 1, 2, 3
 STATE_NAMES = {BOOT: "BOOT", DISABLED: "DISABLED", ENABLED: "ENABLED", FAULT: "FAULT"}

@@ -1,0 +1,7 @@
+/* Built into the host library with the core: lets the ctypes mirror check its layout. */
+#include <stddef.h>
+
+#include "../core/bridge.h"
+
+size_t bridge_abi_size(void) { return sizeof(bridge_t); }
+size_t bridge_abi_counters_offset(void) { return offsetof(bridge_t, counters); }
