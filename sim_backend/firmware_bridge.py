@@ -71,6 +71,16 @@ class FirmwareBridge(BridgeEmulator):
         pass
 
     @property
+    def watchdog_s(self):
+        return self._watchdog_s
+
+    @watchdog_s.setter
+    def watchdog_s(self, value) -> None:
+        self._watchdog_s = value
+        if self._b is not None:  # the engine's own setting
+            self._b.cfg.watchdog_us = int(round((value or 0) * 1e6))
+
+    @property
     def core_counters(self) -> dict:
         c = self._b.counters
         return {name: getattr(c, name) for name, _ in fc.Counters._fields_}

@@ -42,15 +42,18 @@ class Sniffer:
         self.bus.shutdown()
 
 
+ENGINES = ("python", "firmware")  # the bridge's protocol engine: the Python emulator, or the C core
+
+
 def rig(tmp_path, name, faults=(), drive="lockstep", calibrate=True, exp_overrides=None,
-        **cfg_updates):
+        engine="python", **cfg_updates):
     exp, robot = load_experiment(CONFIGS / "paper.yaml", exp_overrides or {})
     cfg = can_cfg(**cfg_updates)
     ch = channel(name)
     sniffer = Sniffer(ch)
     faults = [BridgeFault(**f) if isinstance(f, dict) else f for f in faults]
     drv, emu = simulated_can(robot, exp, cfg, ch, Path(tmp_path) / "cal.json", drive=drive,
-                             bridge_faults=faults)
+                             bridge_faults=faults, engine=engine)
     if calibrate:
         drv.open()
         drv.hold_arm_at(np.zeros(6))

@@ -11,7 +11,7 @@ from ailc_hw.safety import TRIP_STALE, Supervisor, supervise
 from ailc_hw.drivers.a465_bridge import protocol as p
 from ailc_hw.drivers.a465_bridge.backend import CanBridgeBackend
 
-from can_helpers import CONFIGS, can_cfg, rig, rigged
+from can_helpers import CONFIGS, ENGINES, can_cfg, rig, rigged
 
 DBC = cantools.database.load_file(str(CONFIGS / "a465-bridge.dbc"))
 
@@ -25,8 +25,9 @@ def cmd_torques(m):
     return p.CMD.unpack_from(m.data, 0)[:3]
 
 
-def test_handshake_boot_to_enabled_and_back_never_torque_before_enabled(tmp_path):
-    with rigged(tmp_path, "handshake") as (exp, robot, drv, emu, sniff):
+@pytest.mark.parametrize("engine", ENGINES)
+def test_handshake_boot_to_enabled_and_back_never_torque_before_enabled(tmp_path, engine):
+    with rigged(tmp_path, "handshake", engine=engine) as (exp, robot, drv, emu, sniff):
         drv.open()
         assert drv.bridge_state == p.DISABLED and drv.state is HALState.OPEN
         with pytest.raises(HALError):
@@ -107,9 +108,11 @@ def run_cycles_until_trip(drv, robot, cycles=200):
     ("corrupt_dlc", 1, "malformed_frames", False),
     ("silent", 5, "missed_cycles", True),
 ])
-def test_feedback_faults_are_counted_or_trip_within_k_cycles(tmp_path, kind, count, counter, trips):
-    with rigged(tmp_path, kind, faults=[{"kind": kind, "at": 40,
-                                         "count": count}]) as (exp, robot, drv, emu, sniff):
+@pytest.mark.parametrize("engine", ENGINES)
+def test_feedback_faults_are_counted_or_trip_within_k_cycles(tmp_path, kind, count, counter, trips,
+                                                             engine):
+    with rigged(tmp_path, kind, faults=[{"kind": kind, "at": 40, "count": count}],
+                engine=engine) as (exp, robot, drv, emu, sniff):
         drv.open()
         drv.set_state(np.radians(exp.reference.ik_seed_deg), np.zeros(6))
         drv.enable()
@@ -142,10 +145,12 @@ def test_feedback_faults_are_counted_or_trip_within_k_cycles(tmp_path, kind, cou
 @pytest.mark.parametrize("kind, value, match", [
     ("fault", 3, "EMCY 0x1003: amplifier over-current"),
     ("error_frame", 0x40, "bus-off"),
+    ("estop", 0, "EMCY 0x1006: external e-stop input"),
 ])
-def test_bridge_fault_and_bus_off_trip_in_the_same_cycle(tmp_path, kind, value, match):
-    with rigged(tmp_path, kind, faults=[{"kind": kind, "at": 30,
-                                         "value": value}]) as (exp, robot, drv, emu, sniff):
+@pytest.mark.parametrize("engine", ENGINES)
+def test_bridge_fault_and_bus_off_trip_in_the_same_cycle(tmp_path, kind, value, match, engine):
+    with rigged(tmp_path, kind, faults=[{"kind": kind, "at": 30, "value": value}],
+                engine=engine) as (exp, robot, drv, emu, sniff):
         drv.open()
         drv.set_state(np.radians(exp.reference.ik_seed_deg), np.zeros(6))
         drv.enable()
@@ -170,10 +175,11 @@ def test_error_passive_frame_trips(tmp_path):
         drv.close()
 
 
-def test_malformed_and_unexpected_frames_never_crash(tmp_path):
+@pytest.mark.parametrize("engine", ENGINES)
+def test_malformed_and_unexpected_frames_never_crash(tmp_path, engine):
     import can
 
-    with rigged(tmp_path, "garbage") as (exp, robot, drv, emu, sniff):
+    with rigged(tmp_path, "garbage", engine=engine) as (exp, robot, drv, emu, sniff):
         drv.open()
         drv.enable()
         for m in (can.Message(arbitration_id=0x110, data=b"\x01\x02"),  # short FB
@@ -260,11 +266,13 @@ def test_a_session_that_faulted_records_no_counts(tmp_path):
         assert json.loads((tmp_path / "cal.json").read_text())["last_counts"] == before
 
 
-def test_watchdog_of_the_real_time_bridge(tmp_path):
+@pytest.mark.parametrize("engine", ENGINES)
+def test_watchdog_of_the_real_time_bridge(tmp_path, engine):
     import time
 
     # a thread answers: give it time on a busy 2-core host (the watchdog is what is under test)
-    with rigged(tmp_path, "watchdog", drive="thread", receive_timeout_us=50000) as (exp, robot, drv, emu, sniff):
+    with rigged(tmp_path, "watchdog", drive="thread", receive_timeout_us=50000,
+                engine=engine) as (exp, robot, drv, emu, sniff):
         assert emu.watchdog_s == 0.005  # the spec's 5 ms
         # a loaded CI host can stall the test thread for >5 ms between two pairs, which trips the
         # real watchdog before the silence under test: widen it here, keep the logic

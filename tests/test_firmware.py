@@ -1,0 +1,148 @@
+"""Issue 11: the bridge firmware's protocol engine (firmware/core, C11). Its own C unit tests under
+AddressSanitizer and UndefinedBehaviorSanitizer with -Wall -Wextra -Werror; the C engine and the
+Python emulator agree frame for frame on a recorded exchange; the whole CAN path runs on it. (The
+fault cases through the driver run on both engines in test_can.py.)"""
+
+import json
+import shutil
+import subprocess
+from pathlib import Path
+
+import can
+import numpy as np
+import pytest
+
+from ailc_hw.config.experiment import load_experiment
+from ailc_hw.drivers.a465_bridge import protocol as p
+from ailc_hw.sim import SimBackend
+from ailc_hw.sim.bridge_emulator import BridgeEmulator, BridgeFault
+from ailc_hw.sim.firmware_bridge import FirmwareBridge
+
+from can_helpers import rigged
+from conftest import CONFIGS, ROOT
+
+
+def test_the_core_c_unit_tests_pass_under_sanitizers(tmp_path):
+    assert shutil.which("make") and (shutil.which("cc") or shutil.which("gcc")), \
+        "the C unit tests need make and a C compiler (.ci/run installs them)"
+    done = subprocess.run(["make", "-s", "-C", str(ROOT / "firmware" / "tests"), "check",
+                           f"OUT={tmp_path}"], capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "checks passed" in done.stdout and "runtime error" not in done.stderr
+
+
+class Wire:
+    """The bridge's side of a bus: records every frame it is given."""
+
+    def __init__(self):
+        self.frames = []
+
+    def send(self, msg, timeout=None):
+        self.frames.append(msg)
+
+    def recv(self, timeout=None):
+        return None
+
+
+def _frame(aid, data, dlc=None):
+    return can.Message(arbitration_id=aid, data=data, is_extended_id=False,
+                       dlc=len(data) if dlc is None else dlc)
+
+
+def _recorded_exchange(tmp_path):
+    """What the real driver sent in a short session (handshake, enable, 120 cycles with a torque
+    beyond the bridge's limit, disable), with hand-made hostile frames spliced in."""
+    with rigged(tmp_path, "record") as (exp, robot, drv, emu, sniff):
+        drv.open()
+        drv.set_state(np.radians(exp.reference.ik_seed_deg), np.zeros(6))
+        drv.enable()
+        q = np.zeros(6)
+        for i in range(120):
+            drv.read_encoders(q)
+            drv.write_torques(robot.gravity(q) + (150.0 if 60 <= i < 63 else 0.0))
+        drv.disable()
+        drv.close()
+        host = [m for m in sniff.drain() if m.arbitration_id in (0x100, 0x101)]
+    cmd = p.CMD.pack
+    hostile = [_frame(0x101, cmd(5, 5, 5, 77, 1)),             # a CMD_B without its CMD_A
+               _frame(0x100, cmd(5, 5, 5, 78, 1)[:7]),         # bad DLC
+               _frame(0x100, cmd(5, 5, 5, 79, 0x81)),          # reserved ctrl bit
+               _frame(0x101, cmd(5, 5, 5, 79, 0x81)),
+               _frame(0x555, b"hello")]                        # not the bridge's
+    mismatched = [_frame(0x101, cmd(0, 0, 0, 200 + i, 0)) for i in range(9)]  # 8 -> FAULT 7
+    reset = [_frame(0x100, cmd(0, 0, 0, 250, c)) if k == 0 else _frame(0x101, cmd(0, 0, 0, 250, c))
+             for c in (0, p.CTRL_FAULT_RESET, p.CTRL_ENABLE, p.CTRL_ENABLE | p.CTRL_QUICK_STOP)
+             for k in (0, 1)]
+    n = len(host)
+    frames = host[:n // 2] + hostile + host[n // 2:]
+    out, seen = [], 0
+    for m in frames:  # a fault reset after CMD_B 80 and 105 (the faults below are at 70 and 95)
+        out.append(m)
+        if m.arbitration_id == 0x101 and m.dlc == 8:
+            seen += 1
+            if seen in (80, 105):
+                out += reset
+    return out + reset + mismatched + reset, exp, robot
+
+
+def _replay(engine, frames, exp, robot, faults):
+    t = [1000.0]
+    sim = SimBackend(robot, exp.plant, 1.0 / exp.rate_hz)
+    sim.set_state(np.radians(exp.reference.ik_seed_deg), np.zeros(6))
+    wire = Wire()
+    emu = engine(wire, sim, p.Ids(), watchdog_s=None, heartbeat_s=0.1, faults=faults,
+                 now=lambda: t[0])
+    emu.power_up()
+    for m in frames:
+        if m.arbitration_id == 0x101:
+            t[0] += 0.0013  # the bridge's time: 1.3 ms per pair, heartbeats in between
+        emu._on_frame(m)
+        emu._heartbeat()
+        emu._watchdog()
+    return [(m.arbitration_id, m.dlc, bytes(m.data), m.is_error_frame) for m in wire.frames]
+
+
+def test_the_c_core_and_the_python_emulator_agree_frame_for_frame(tmp_path):
+    frames, exp, robot = _recorded_exchange(tmp_path)
+    faults = [BridgeFault("stale_seq", 20), BridgeFault("corrupt_dlc", 25),
+              BridgeFault("drop_feedback", 30), BridgeFault("delay_feedback", 35),
+              BridgeFault("fault", 70, 1, 4), BridgeFault("estop", 95, 3),
+              BridgeFault("error_frame", 40, 1, 0x40)]
+    python = _replay(BridgeEmulator, frames, exp, robot, faults)
+    firmware = _replay(FirmwareBridge, frames, exp, robot, faults)
+    assert len(python) > 400
+    kinds = {(aid, data[0]) for aid, _, data, err in python if aid in (0x081,)}
+    assert {(0x081, 0x04), (0x081, 0x06), (0x081, 0x07), (0x081, 0x00)} <= kinds  # EMCYs seen
+    assert any(aid == 0x701 for aid, *_ in python)  # heartbeats in between
+    for i, (a, b) in enumerate(zip(python, firmware)):
+        assert a == b, f"frame {i}: python {a} != firmware {b}"
+    assert len(python) == len(firmware)
+
+
+def test_a_short_experiment_on_the_firmware_bridge_matches_the_python_bridge(tmp_path):
+    from ailc_hw.cli import main
+
+    common = ["run", "--backend", "can", "--can-interface", "virtual", "--iterations", "3",
+              "--duration", "2", "--no-log", "--quiet"]
+    runs = {}
+    for bridge in ("sim", "firmware"):
+        out = tmp_path / bridge
+        assert main(common + ["--bridge", bridge, "--out", str(out)]) == 0
+        runs[bridge] = json.loads((out / "summary.json").read_text())
+    for a, b in zip(runs["sim"]["sets"], runs["firmware"]["sets"]):
+        ea = [t["e_sum"] for t in a["iterations"]]
+        eb = [t["e_sum"] for t in b["iterations"]]
+        assert len(ea) == len(eb) == 3
+        assert eb == pytest.approx(ea, rel=0.01)
+        assert eb[-1] < 0.5 * eb[0]  # both learn
+    assert runs["firmware"]["backend_final"]["last_command"] == [0.0] * 6
+
+
+def test_the_host_library_is_the_core_built_with_the_boards_warning_flags():
+    from ailc_hw.sim import firmware_core as fc
+
+    assert {"-std=c11", "-Wall", "-Wextra", "-Werror"} <= set(fc.FLAGS)
+    lib = fc.library()
+    assert lib.bridge_abi_size() == fc.ctypes.sizeof(fc.Bridge)
+    path = fc.build()
+    assert path.exists() and Path(path).stat().st_size > 0
