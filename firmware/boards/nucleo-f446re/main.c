@@ -1,0 +1,331 @@
+/*
+ * The A465 CAN bridge on a NUCLEO-F446RE (STM32F446RE, Cortex-M4F at 168 MHz): the board port of
+ * firmware/core. Registers in registers.h (RM0390); wiring in README.md beside this file.
+ *
+ *   encoders   six timers in encoder mode 3: joint 1 TIM2 (32-bit), 2 TIM3, 3 TIM4, 4 TIM1,
+ *              5 TIM5 (32-bit), 6 TIM8 (16-bit ones extended to int24 by the core)
+ *   amplifiers two AD5754R quad 16-bit +-10 V DACs on SPI2 (joints 1-4 on DAC A, 5-6 on DAC B),
+ *              LDAC tied low (each write updates its output), the amplifier enable on PC0
+ *   inputs     e-stop chain on PC1, amplifier fault on PC2, limit switch chain on PC3
+ *   CAN        CAN1 on PA11/PA12 at 1 Mbit/s, hardware filter: CMD_A and CMD_B only
+ *   time       TIM6 at 1 MHz (extended to 32 bits), SysTick at 1 kHz runs bridge_tick
+ *   watchdog   the independent watchdog (LSI), ~5 ms, reloaded by the main loop only while the
+ *              1 kHz tick runs: a hung firmware resets, and the enable line's pull-down holds
+ *              the amplifiers off through the reset
+ *
+ * The CAN RX0 interrupt runs the core on each frame; a CMD_B's path is RX interrupt -> counters
+ * latched -> three feedback frames into the three TX mailboxes -> DAC writes (docs: timing budget).
+ * SysTick, CAN TX and CAN RX0 share one priority: none preempts another, so the core is never
+ * entered twice.
+ */
+#include <stdbool.h>
+#include <stdint.h>
+
+#include "../../core/bridge.h"
+#include "registers.h"
+
+#define SYSCLK_HZ 168000000u
+#define BASE_ID 0x100u
+#define NODE_ID 1u
+
+/* Joint-side torque at DAC full scale (+-10 V), protocol units (0.01 N m): the amplifier's gain
+ * times the drive's, the same G kt ka as the robot file's drive section (100 N m at 10 V on
+ * joints 1-3, 101 x 0.1 x 10 on 4-6). Calibrate against the amplifier in the lab. */
+static const int16_t TAU_AT_FULL_SCALE[BRIDGE_JOINTS] = {10000, 10000, 10000, 10100, 10000, 10100};
+#define DAC_FULL_SCALE 32767
+
+static const uint32_t ENCODER_TIMERS[BRIDGE_JOINTS] = {TIM2_BASE, TIM3_BASE, TIM4_BASE,
+                                                       TIM1_BASE, TIM5_BASE, TIM8_BASE};
+
+static bridge_t bridge;
+static volatile uint32_t ticks;
+
+/* --- clock tree, RM0390 6.2: HSI 16 MHz -> PLL /16 x336 /2 = 168 MHz; APB1 42, APB2 84 MHz --- */
+static void clock_init(void) {
+    RCC_APB1ENR |= 1u << 28; /* PWR */
+    PWR_CR |= 3u << 14;      /* voltage scale 1 */
+    FLASH_ACR = 5u | (1u << 8) | (1u << 9) | (1u << 10); /* 5 wait states at 168 MHz, caches */
+    RCC_PLLCFGR = 16u | (336u << 6) | (0u << 16) | (0u << 22) | (7u << 24);
+    RCC_CR |= 1u << 24;
+    while (!(RCC_CR & (1u << 25))) {
+    }
+    RCC_CFGR = (0u << 4) | (5u << 10) | (4u << 13) | 2u; /* AHB /1, APB1 /4, APB2 /2, PLL */
+    while (((RCC_CFGR >> 2) & 3u) != 2u) {
+    }
+}
+
+/* --- GPIO ------------------------------------------------------------------------------------ */
+static void pin_mode(uint32_t port, uint32_t pin, uint32_t mode, uint32_t pull) {
+    GPIO_MODER(port) = (GPIO_MODER(port) & ~(3u << (2 * pin))) | (mode << (2 * pin));
+    GPIO_PUPDR(port) = (GPIO_PUPDR(port) & ~(3u << (2 * pin))) | (pull << (2 * pin));
+    GPIO_OSPEEDR(port) |= 2u << (2 * pin);
+}
+
+static void pin_af(uint32_t port, uint32_t pin, uint32_t af) {
+    pin_mode(port, pin, 2u, 0u);
+    if (pin < 8u)
+        GPIO_AFRL(port) = (GPIO_AFRL(port) & ~(0xFu << (4 * pin))) | (af << (4 * pin));
+    else
+        GPIO_AFRH(port) = (GPIO_AFRH(port) & ~(0xFu << (4 * (pin - 8u)))) | (af << (4 * (pin - 8u)));
+}
+
+static void pin_write(uint32_t port, uint32_t pin, bool high) {
+    GPIO_BSRR(port) = high ? (1u << pin) : (1u << (pin + 16u));
+}
+
+static bool pin_read(uint32_t port, uint32_t pin) { return (GPIO_IDR(port) >> pin) & 1u; }
+
+static void gpio_init(void) {
+    RCC_AHB1ENR |= 7u; /* GPIOA, B, C */
+    pin_write(GPIOC_BASE, 0, false);
+    pin_mode(GPIOC_BASE, 0, 1u, 2u); /* amplifier enable: output, low = off (and pulled down) */
+    pin_mode(GPIOC_BASE, 1, 0u, 1u); /* e-stop: input, pull-up; open chain (pressed or cut) = high */
+    pin_mode(GPIOC_BASE, 2, 0u, 1u); /* amplifier fault: open-drain from the amplifiers, low = fault */
+    pin_mode(GPIOC_BASE, 3, 0u, 1u); /* limit chain: normally closed to ground, high = a limit */
+    pin_mode(GPIOA_BASE, 5, 1u, 0u); /* the Nucleo's LED: on while ENABLED */
+}
+
+/* --- encoders: RM0390 17.3.16 (encoder interface mode) ----------------------------------------- */
+static void encoders_init(void) {
+    RCC_APB1ENR |= 0xFu;   /* TIM2..TIM5 */
+    RCC_APB2ENR |= 3u;     /* TIM1, TIM8 */
+    pin_af(GPIOA_BASE, 15, 1); pin_af(GPIOB_BASE, 3, 1);  /* TIM2 CH1/CH2, AF1 */
+    pin_af(GPIOA_BASE, 6, 2);  pin_af(GPIOA_BASE, 7, 2);  /* TIM3, AF2 */
+    pin_af(GPIOB_BASE, 6, 2);  pin_af(GPIOB_BASE, 7, 2);  /* TIM4, AF2 */
+    pin_af(GPIOA_BASE, 8, 1);  pin_af(GPIOA_BASE, 9, 1);  /* TIM1, AF1 */
+    pin_af(GPIOA_BASE, 0, 2);  pin_af(GPIOA_BASE, 1, 2);  /* TIM5, AF2 */
+    pin_af(GPIOC_BASE, 6, 3);  pin_af(GPIOC_BASE, 7, 3);  /* TIM8, AF3 */
+    for (int j = 0; j < BRIDGE_JOINTS; j++) {
+        uint32_t t = ENCODER_TIMERS[j];
+        TIM_CR1(t) = 0;
+        TIM_CCMR1(t) = 1u | (3u << 4) | (1u << 8) | (3u << 12); /* TI1, TI2 with a 3-sample filter */
+        TIM_CCER(t) = 0;                                         /* both non-inverted */
+        TIM_SMCR(t) = 3u;                                        /* encoder mode 3: x4 */
+        TIM_ARR(t) = (t == TIM2_BASE || t == TIM5_BASE) ? 0xFFFFFFFFu : 0xFFFFu;
+        TIM_CNT(t) = 0;
+        TIM_CR1(t) = 1u;
+    }
+}
+
+/* --- microseconds: TIM6 at 1 MHz (APB1 timer clock 84 MHz / 84), extended in software ----------- */
+static void us_timer_init(void) {
+    RCC_APB1ENR |= 1u << 4;
+    TIM_PSC(TIM6_BASE) = 84u - 1u;
+    TIM_ARR(TIM6_BASE) = 0xFFFFu;
+    TIM_EGR(TIM6_BASE) = 1u;
+    TIM_CR1(TIM6_BASE) = 1u;
+}
+
+static uint32_t now_us(void *ctx) {
+    (void)ctx;
+    static uint32_t high, last; /* called at least every 1 ms (the tick): never misses a wrap */
+    uint32_t c = TIM_CNT(TIM6_BASE) & 0xFFFFu;
+    if (c < last) high += 0x10000u;
+    last = c;
+    return high | c;
+}
+
+/* --- the DACs: AD5754R, 24-bit frames on SPI2 (CPOL 0, CPHA 1, 10.5 MHz) ------------------------ */
+static void spi_byte(uint8_t b) {
+    while (!(SPI_SR & 2u)) {
+    }
+    *(volatile uint8_t *)&SPI_DR = b;
+    while (!(SPI_SR & 1u)) {
+    }
+    (void)*(volatile uint8_t *)&SPI_DR;
+}
+
+static void dac_word(uint32_t sync_pin, uint8_t reg_addr, uint16_t data) {
+    pin_write(sync_pin == 12u ? GPIOB_BASE : GPIOC_BASE, sync_pin, false);
+    spi_byte(reg_addr);
+    spi_byte((uint8_t)(data >> 8));
+    spi_byte((uint8_t)(data & 0xFFu));
+    while (SPI_SR & (1u << 7)) {
+    }
+    pin_write(sync_pin == 12u ? GPIOB_BASE : GPIOC_BASE, sync_pin, true); /* rising SYNC latches */
+}
+
+#define DAC_A_SYNC 12u /* PB12 */
+#define DAC_B_SYNC 4u  /* PC4 */
+/* AD5754R input register: R/W 0, zero, REG2..0, A2..A0 (data sheet table "input shift register") */
+#define AD5754_DAC(ch) ((uint8_t)(0x00u | (ch)))
+#define AD5754_RANGE_ALL ((uint8_t)(0x08u | 0x04u)) /* output range select, all channels */
+#define AD5754_POWER ((uint8_t)0x10u)               /* power control register */
+#define AD5754_RANGE_PM10V 0x0004u
+#define AD5754_POWER_UP_ALL 0x001Fu /* PU_A..PU_D and the internal reference */
+
+static void dac_init(void) {
+    RCC_APB1ENR |= 1u << 14;
+    pin_af(GPIOB_BASE, 13, 5); pin_af(GPIOB_BASE, 14, 5); pin_af(GPIOB_BASE, 15, 5); /* SPI2, AF5 */
+    pin_write(GPIOB_BASE, DAC_A_SYNC, true);
+    pin_mode(GPIOB_BASE, DAC_A_SYNC, 1u, 0u);
+    pin_write(GPIOC_BASE, DAC_B_SYNC, true);
+    pin_mode(GPIOC_BASE, DAC_B_SYNC, 1u, 0u);
+    SPI_CR1 = 1u | (1u << 2) | (1u << 3) | (1u << 8) | (1u << 9); /* CPHA, master, /4, SSM+SSI */
+    SPI_CR1 |= 1u << 6;
+    for (uint32_t s = 0; s < 2; s++) {
+        uint32_t pin = s ? DAC_B_SYNC : DAC_A_SYNC;
+        for (uint8_t ch = 0; ch < 4; ch++) dac_word(pin, AD5754_DAC(ch), 0); /* 0 V first */
+        dac_word(pin, AD5754_RANGE_ALL, AD5754_RANGE_PM10V);
+        dac_word(pin, AD5754_POWER, AD5754_POWER_UP_ALL);
+    }
+}
+
+static void write_amplifiers(void *ctx, const int16_t tau[BRIDGE_JOINTS]) {
+    (void)ctx;
+    for (int j = 0; j < BRIDGE_JOINTS; j++) {
+        int32_t code = bridge_scale_to_dac(tau[j], TAU_AT_FULL_SCALE[j], DAC_FULL_SCALE);
+        uint16_t twos = (uint16_t)(code & 0xFFFF); /* the DACs' BIN/2sCOMP pin selects two's complement */
+        dac_word(j < 4 ? DAC_A_SYNC : DAC_B_SYNC, AD5754_DAC((uint8_t)(j < 4 ? j : j - 4)), twos);
+    }
+}
+
+static void set_enable(void *ctx, bool on) {
+    (void)ctx;
+    pin_write(GPIOC_BASE, 0, on);
+    pin_write(GPIOA_BASE, 5, on);
+}
+
+static void read_counters(void *ctx, uint32_t raw[BRIDGE_JOINTS]) {
+    (void)ctx;
+    for (int j = 0; j < BRIDGE_JOINTS; j++) raw[j] = TIM_CNT(ENCODER_TIMERS[j]);
+}
+
+static uint8_t hardware_fault(void *ctx) {
+    (void)ctx;
+    if (!pin_read(GPIOC_BASE, 2)) return BRIDGE_FAULT_OVERCURRENT;
+    if (pin_read(GPIOC_BASE, 3)) return BRIDGE_FAULT_LIMIT;
+    return 0;
+}
+
+static bool estop_active(void *ctx) {
+    (void)ctx;
+    return pin_read(GPIOC_BASE, 1);
+}
+
+/* --- CAN1: RM0390 30.7 (initialisation), 30.7.7 (bit timing), 30.7.4 (filters) ------------------ */
+#define TXQ 16u
+static bridge_frame_t txq[TXQ];
+static uint32_t txq_head, txq_count;
+
+static void can_kick(void) {
+    while (txq_count) {
+        uint32_t tsr = CAN_TSR, box;
+        if (tsr & (1u << 26)) box = 0;
+        else if (tsr & (1u << 27)) box = 1;
+        else if (tsr & (1u << 28)) box = 2;
+        else return; /* all three mailboxes busy: the TX-empty interrupt comes back */
+        const bridge_frame_t *f = &txq[txq_head];
+        CAN_TDTR(box) = f->dlc;
+        CAN_TDLR(box) = (uint32_t)f->data[0] | ((uint32_t)f->data[1] << 8)
+                        | ((uint32_t)f->data[2] << 16) | ((uint32_t)f->data[3] << 24);
+        CAN_TDHR(box) = (uint32_t)f->data[4] | ((uint32_t)f->data[5] << 8)
+                        | ((uint32_t)f->data[6] << 16) | ((uint32_t)f->data[7] << 24);
+        CAN_TIR(box) = (f->id << 21) | 1u; /* standard id, TXRQ */
+        txq_head = (txq_head + 1u) % TXQ;
+        txq_count--;
+    }
+}
+
+static bool can_send(void *ctx, const bridge_frame_t *f) {
+    (void)ctx;
+    if (txq_count == TXQ) return false;
+    txq[(txq_head + txq_count) % TXQ] = *f;
+    txq_count++;
+    can_kick();
+    return true;
+}
+
+static void can_init(void) {
+    RCC_APB1ENR |= 1u << 25;
+    pin_af(GPIOA_BASE, 11, 9); /* CAN1_RX, AF9 */
+    pin_af(GPIOA_BASE, 12, 9); /* CAN1_TX, AF9 */
+    CAN_MCR = 1u; /* INRQ, out of SLEEP */
+    while (!(CAN_MSR & 1u)) {
+    }
+    CAN_MCR = 1u | (1u << 2) | (1u << 6); /* TXFP: mailboxes go out in request order; ABOM */
+    /* 42 MHz / 3 = 14 MHz: 14 tq per bit = 1 + 11 + 2, sample point 85.7 %, SJW 1 -> 1 Mbit/s */
+    CAN_BTR = (3u - 1u) | ((11u - 1u) << 16) | ((2u - 1u) << 20) | (0u << 24);
+    CAN_FMR |= 1u; /* FINIT */
+    CAN_FA1R = 0;
+    CAN_FS1R = 0;     /* bank 0: two 16-bit registers */
+    CAN_FM1R = 1u;    /* list mode: exactly these identifiers */
+    CAN_FFA1R = 0;    /* to FIFO 0 */
+    uint32_t a = (BASE_ID + BRIDGE_CMD_A) << 5, b = (BASE_ID + BRIDGE_CMD_B) << 5;
+    CAN_F0R1 = a | (b << 16);
+    CAN_F0R2 = a | (b << 16);
+    CAN_FA1R = 1u;
+    CAN_FMR &= ~1u;
+    CAN_MCR &= ~1u; /* leave initialisation: synchronise with the bus */
+    while (CAN_MSR & 1u) {
+    }
+    CAN_IER = 1u | 2u; /* TX mailbox empty, FIFO 0 message pending */
+    NVIC_ISER0 = (1u << IRQ_CAN1_TX) | (1u << IRQ_CAN1_RX0);
+}
+
+void can1_rx0_handler(void) {
+    while (CAN_RF0R & 3u) {
+        bridge_frame_t f;
+        uint32_t rir = CAN_RI0R, lo = CAN_RDL0R, hi = CAN_RDH0R;
+        f.id = rir >> 21;
+        f.dlc = (uint8_t)(CAN_RDT0R & 0xFu);
+        for (int i = 0; i < 4; i++) {
+            f.data[i] = (uint8_t)(lo >> (8 * i));
+            f.data[4 + i] = (uint8_t)(hi >> (8 * i));
+        }
+        CAN_RF0R = 1u << 5; /* release the FIFO slot */
+        if (!(rir & ((1u << 2) | (1u << 1)))) /* standard data frames only */
+            bridge_on_frame(&bridge, &f);
+    }
+}
+
+void can1_tx_handler(void) {
+    CAN_TSR = (1u << 0) | (1u << 8) | (1u << 16); /* acknowledge RQCP0..2 */
+    can_kick();
+}
+
+void systick_handler(void) {
+    bridge_tick(&bridge);
+    ticks++;
+}
+
+/* --- independent watchdog: LSI ~32 kHz / 4 = 8 kHz, 40 counts = 5 ms --------------------------- */
+static void iwdg_init(void) {
+    IWDG_KR = 0x5555u;
+    IWDG_PR = 0u;
+    IWDG_RLR = 40u;
+    while (IWDG_SR & 3u) {
+    }
+    IWDG_KR = 0xCCCCu;
+}
+
+int main(void) {
+    clock_init();
+    gpio_init();   /* the amplifiers are off before anything else */
+    dac_init();
+    encoders_init();
+    us_timer_init();
+    static const bridge_config_t cfg = {
+        .base_id = BASE_ID, .node_id = NODE_ID, .watchdog_us = 5000, .heartbeat_us = 100000,
+        .tau_limit = {10000, 10000, 8000, 2500, 2500, 2500}, /* the robot file's torque limits */
+        .counter_bits = {32, 16, 16, 16, 32, 16}};
+    static const bridge_board_t board = {0, read_counters, write_amplifiers, set_enable, now_us,
+                                         can_send, hardware_fault, estop_active};
+    if (bridge_init(&bridge, &cfg, &board) != 0) {
+        for (;;) {
+        } /* a bad build configuration: never start; the watchdog is not even armed */
+    }
+    can_init();
+    bridge_power_up(&bridge);
+    iwdg_init();
+    SYST_RVR = SYSCLK_HZ / 1000u - 1u;
+    SYST_CVR = 0;
+    SYST_CSR = 7u; /* processor clock, interrupt, enable */
+    uint32_t seen = 0;
+    for (;;) {
+        if (ticks != seen) { /* the 1 kHz tick ran since the last look: the firmware is alive */
+            seen = ticks;
+            IWDG_KR = 0xAAAAu;
+        }
+    }
+}
