@@ -21,9 +21,13 @@ def test_wheel_installs_and_runs_from_another_directory(tmp_path):
     names = zipfile.ZipFile(wheel).namelist()
     for shipped in ("ailc_hw/configs/paper.yaml", "ailc_hw/configs/a465.yaml",
                     "ailc_hw/configs/can.yaml", "ailc_hw/configs/a465-bridge.dbc",
-                    "ailc_hw/sim/backend.py", "ailc_hw/drivers/a465_bridge/backend.py"):
+                    "ailc_hw/sim/backend.py", "ailc_hw/drivers/a465_bridge/backend.py",
+                    "ailc_hw/configs/quanser.yaml", "ailc_hw/drivers/quanser_hil/backend.py",
+                    "ailc_hw/firmware/core/bridge.c", "ailc_hw/firmware/core/bridge.h",
+                    "ailc_hw/firmware/host/host_abi.c"):
         assert shipped in names
-    assert not [n for n in names if n.split("/")[0] in ("drivers", "sim_backend", "configs")]
+    assert not [n for n in names if n.split("/")[0] in ("drivers", "sim_backend", "configs",
+                                                        "firmware", "quanser")]
     target = tmp_path / "site"
     subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--target",
                     str(target), str(wheel)], check=True, capture_output=True, timeout=300)
