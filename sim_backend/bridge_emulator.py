@@ -109,6 +109,9 @@ class BridgeEmulator:
         self._last_pair = self.now()
         self._heartbeat(force=True)
 
+    def placed(self) -> None:
+        """The simulator has just placed the arm (an exact reset); nothing to do here."""
+
     def counts(self) -> np.ndarray:
         return self.sim.counts - self._zero_counts
 

@@ -31,6 +31,7 @@ class SimulatedBridgeBackend(CanBridgeBackend):
     def set_state(self, q, qd) -> None:
         self.emulator.sim.set_state(q, qd)
         self.emulator.sim.read_encoders(self.emulator._q)
+        self.emulator.placed()
 
     def start_trial(self, k: int, cycles: int) -> None:
         self.emulator.sim.start_trial(k, cycles)

@@ -51,6 +51,7 @@ class FirmwareBridge(BridgeEmulator):
         self.amplifiers_enabled = False
         self._hw_start = np.array(COUNTER_START, np.int64)
         self._shown = sim.counts.copy()
+        self._last_tick_us = -(1 << 40)
         self._masks = np.array([(1 << bits) - 1 for bits in COUNTER_BITS], np.int64)
 
     # the engine's state is the C struct's (the base class writes them in its __init__)
@@ -91,10 +92,10 @@ class FirmwareBridge(BridgeEmulator):
         for j in range(6):
             raw[j] = int(hw[j])
 
-    def _follow_plant(self) -> None:
-        """The counters show the plant's counts. An exact reset teleports the simulated arm, which
-        no real counter survives (a 16-bit one is read modulo 65536): the engine is walked there in
-        steps it can extend, as if the arm had moved there fast."""
+    def placed(self) -> None:
+        """The simulator placed the arm (an exact reset): a teleport, which no real counter
+        survives (a 16-bit one is read modulo 65536). The engine is walked there in steps it can
+        extend, as if the arm had moved there fast."""
         target = self.sim.counts
         while True:
             step = np.clip(target - self._shown, -16000, 16000)
@@ -160,9 +161,12 @@ class FirmwareBridge(BridgeEmulator):
         self.lib.bridge_power_up(self._b)
 
     def _heartbeat(self, force: bool = False) -> None:
-        if not force:
-            self._follow_plant()
-            self.lib.bridge_tick(self._b)  # heartbeat, watchdog, e-stop, counter extension
+        # heartbeat, watchdog, e-stop, counter extension: as a board's timer would, every 100 us
+        # at most (the lockstep bus services the bridge at every host send and receive)
+        now = self._now_us(None)
+        if not force and (now - self._last_tick_us) & 0xFFFFFFFF >= 100:
+            self._last_tick_us = now
+            self.lib.bridge_tick(self._b)
 
     def _watchdog(self) -> None:
         pass  # in bridge_tick
@@ -177,7 +181,6 @@ class FirmwareBridge(BridgeEmulator):
             self.cmd_b_seen += 1
             if self._active("silent"):
                 return
-        self._follow_plant()
         f = self._frame
         f.id, f.dlc = aid, min(msg.dlc, 8)
         for i in range(8):
@@ -191,7 +194,7 @@ class FirmwareBridge(BridgeEmulator):
             return
         self.sim.write_torques(self.applied)  # held for the period until the next pair
         self.sim.read_encoders(self._q)
-        self._follow_plant()
+        self._shown[:] = self.sim.counts  # one period of motion: a few counts
         self.pairs += 1
         err = self._active("error_frame")
         if err:
