@@ -481,3 +481,30 @@ def test_zero_with_enable_clear_goes_out_even_behind_a_queued_fault(tmp_path):
         assert all(not any(p.CMD.unpack_from(m.data, 0)[:3]) for m in pairs)
         assert emu.state == p.DISABLED and np.all(emu.applied == 0)
         drv.close()
+
+
+@pytest.mark.parametrize("engine", ENGINES)
+def test_a_faulted_bridge_is_reset_at_the_next_open_and_enables_again(tmp_path, engine):
+    """A bridge left in FAULT (an over-current EMCY tripped the last session): the next open
+    sends the FAULT_RESET rising edge, the bridge answers EMCY 0x0000 and DISABLED, and the arm
+    can be enabled again."""
+    with rigged(tmp_path, "reset", faults=[{"kind": "fault", "at": 20, "value": 3}],
+                engine=engine) as (exp, robot, drv, emu, sniff):
+        drv.open()
+        drv.set_state(np.radians(exp.reference.ik_seed_deg), np.zeros(6))
+        drv.enable()
+        with pytest.raises(HALError, match="over-current"):
+            run_cycles_until_trip(drv, robot)
+        drv.close()
+        assert emu.state == p.FAULT and emu.fault == 3
+        drv.open()  # the fault's cause is gone (it lasted one pair): reset on open
+        assert emu.state == p.DISABLED and emu.fault == 0
+        emcy = [m for m in sniff.drain() if m.arbitration_id == 0x081]
+        assert [p.EMCY.unpack_from(m.data, 0)[0] for m in emcy] == [0x1003, 0x0000]
+        # a faulted session records no counts: the arm, moved since, is calibrated again
+        assert drv._calibration_error and "discontinuity" in drv._calibration_error
+        drv.hold_arm_at(np.zeros(6))
+        drv.calibrate()
+        drv.enable()
+        assert emu.state == p.ENABLED
+        drv.close()

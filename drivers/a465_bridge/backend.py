@@ -277,8 +277,8 @@ class CanBridgeBackend(Backend):
         if self._last_heartbeat == -np.inf:
             raise HALError(f"no heartbeat from bridge node {self.ids.node} (0x{self.ids.heartbeat:03x})"
                            f" within {self.cfg.open_timeout_s} s: check wiring, bitrate and power")
-        if self.bridge_state == p.FAULT:
-            self._wait_state(p.DISABLED, 0, "fault reset: low")
+        if self.bridge_state == p.FAULT:  # the reset acts on a rising edge: one pair low first
+            self._exchange(0, np.zeros(6))
             self._wait_state(p.DISABLED, p.CTRL_FAULT_RESET, "fault reset")
         self._wait_state(p.DISABLED, 0, "open")
         self.counts[:] = self._pos
