@@ -87,7 +87,7 @@ def cmd_bounds(args, out) -> int:
 def cmd_replay(args, out) -> int:
     from .replay import load_run, print_replay, relog_to_rerun, write_report
 
-    trials = load_run(args.path)
+    trials = load_run(args.path, per_trial_only=args.command == "report")
     if not trials:
         out.print(f"no trial logs under {args.path}")
         return 1

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 
 from .measures import e_sum
-from .telemetry.mcap_log import read_trial, trial_files
+from .telemetry.mcap_log import TOPIC_JOINTS, TRIAL_TOPICS, read_trial, trial_files
 
 
 def e_sum_from_log(js: dict) -> float:
@@ -20,26 +20,41 @@ def e_sum_from_log(js: dict) -> float:
     return e_sum(js["q_d"] - js["q"])
 
 
-def load_run(path: Path) -> list[dict]:
-    """Every trial of a run directory (or one trial file), read and summarised."""
+def load_run(path: Path, per_trial_only: bool = False) -> list[dict]:
+    """Every trial of a run directory (or one trial file), read and summarised. per_trial_only:
+    skip the per-cycle joint states where the trial's own summary message gives its e_sum (a
+    figure over all trials needs no more; older logs and cut trials are read in full)."""
     path = Path(path)
     files = [path] if path.is_file() else trial_files(path)
     trials = []
     for f in files:
-        t = read_trial(f)
+        t = read_trial(f, TRIAL_TOPICS) if per_trial_only else None
+        if t is None or not (t["summary"] and t["summary"][0].get("e_sum") is not None):
+            t = read_trial(f)
         meta = t["metadata"].get("trial", {})
         js = t["joint_states"]
         learning = t["learning"][0] if t["learning"] else {}
         timing = t["timing"][0] if t["timing"] else {}
+        summary = t["summary"][0] if t["summary"] else {}
         trips = [e for e in t["events"] if e["kind"] == "trip"]
+        logged = summary.get("e_sum")
         t.update({"set": meta.get("set", f.parent.name), "k": int(meta.get("k", len(trials))),
                   "tau_b": float(meta.get("tau_b", "nan")), "tau_f": float(meta.get("tau_f", "nan")),
-                  "e_sum": e_sum_from_log(js), "law": learning.get("law", "?"),
+                  "e_sum": float(logged) if logged is not None else e_sum_from_log(js),
+                  "samples": js["count"] if js["count"] else int(summary.get("cycles", 0)),
+                  "law": learning.get("law", "?"),
                   "theta_max": float(np.max(learning["theta"])) if learning.get("theta") is not None else
                   float(np.max(js["theta"])) if js["count"] else float("nan"),
                   "misses": timing.get("misses", 0), "tripped": trips[0]["detail"] if trips else None})
         trials.append(t)
     return trials
+
+
+def joint_states(trial: dict) -> dict:
+    """The trial's per-cycle joint states, read now if load_run skipped them."""
+    if trial["joint_states"]["count"] == 0 and trial["samples"]:
+        trial["joint_states"] = read_trial(trial["path"], (TOPIC_JOINTS,))["joint_states"]
+    return trial["joint_states"]
 
 
 def print_replay(console, trials: list[dict]) -> None:
@@ -52,7 +67,7 @@ def print_replay(console, trials: list[dict]) -> None:
     for t in trials:
         note = " (recovered)" if t["recovered"] else ""
         tab.add_row(t["set"], str(t["k"]), f"{t['e_sum']:.5f}", t["law"], f"{t['theta_max']:.4g}",
-                    str(t["misses"]), str(t["joint_states"]["count"]), str(t["messages"]),
+                    str(t["misses"]), str(t["samples"]), str(t["messages"]),
                     Path(t["path"]).name + note)
     console.print(tab)
     for t in trials:
@@ -157,15 +172,15 @@ def write_report(trials: list[dict], out_dir: Path) -> Path:
                   "|---|---|---|---|---|---|---|"]
         for t in s:
             lines.append(f"| {t['k']} | {t['e_sum']!r} | {t['law']} | {t['theta_max']:.5g} | "
-                         f"{t['misses']} | {t['joint_states']['count']} | {t['recovered']} |")
+                         f"{t['misses']} | {t['samples']} | {t['recovered']} |")
         lines.append("")
         # Fig. 2/3: desired and actual Cartesian paths at the first and last iteration
         fig, ax = plt.subplots(figsize=(5, 5))
         first, last = s[0], s[-1]
-        xd = np.array([robot.fk(q)[:3, 3] for q in first["joint_states"]["q_d"][::20]])
+        xd = np.array([robot.fk(q)[:3, 3] for q in joint_states(first)["q_d"][::20]])
         ax.plot(xd[:, 0], xd[:, 1], "k--", label="desired")
         for t, style in ((first, "r-"), (last, "b-")):
-            x = np.array([robot.fk(q)[:3, 3] for q in t["joint_states"]["q"][::20]])
+            x = np.array([robot.fk(q)[:3, 3] for q in joint_states(t)["q"][::20]])
             ax.plot(x[:, 0], x[:, 1], style, label=f"actual, k = {t['k']}")
         ax.set_xlabel("x [m]")
         ax.set_ylabel("y [m]")

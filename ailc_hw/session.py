@@ -182,11 +182,12 @@ class Session:
                           "theta_star": repr(self.theta_star), **self._run_meta}}
 
     def _end_trial_log(self, tset, k, law, law_switched, theta, w_prev, timing, trip,
-                       trial_file) -> None:
+                       trial_file, ctl) -> None:
         if self.telemetry is None:
             return
-        self.telemetry.end_trial(end_of_trial_payload(tset.name, k, law, law_switched, theta,
-                                                      w_prev, self.dt, timing, trip))
+        self.telemetry.end_trial(end_of_trial_payload(
+            tset.name, k, law, law_switched, theta, w_prev, self.dt, timing, trip,
+            None if trip is not None else e_sum(self.ref.q - fill_skipped(ctl.q_log, timing.ran))))
         self.index = [e for e in self.index if (e["set"], e["k"]) != (tset.name, k)]  # a rerun
         self.index.append({"set": tset.name, "k": k, "tau_b": tset.tau_b_s, "tau_f": tset.tau_f_s,
                            "file": str(trial_file.relative_to(self.out_dir))})
@@ -305,7 +306,7 @@ class Session:
             self._check_stop()
             trip = self._trip(code, timing, "trial") if code else None  # one record, logged twice
             self._end_trial_log(tset, k, law, law != prev_law, theta, w_prev, timing, trip,
-                                trial_file)
+                                trial_file, ctl)
             prev_law = law
             if trip is not None:
                 log.error("set %s trial k=%d: %s", tset.name, k, trip)

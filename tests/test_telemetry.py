@@ -9,6 +9,8 @@ import subprocess
 import sys
 import time
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import yaml
@@ -254,3 +256,35 @@ def test_a_failed_read_is_no_deadline_miss_in_the_log():
     payload = end_of_trial_payload("s", 0, "-", False, np.zeros(100), None, 1e-3, timing, None)
     misses = [e for e in payload["events"] if e["kind"] == "deadline_miss"]
     assert misses and misses[0]["detail"]["slots"] == [20]
+
+
+def test_the_report_reads_the_cycles_of_only_the_trials_it_draws(logged_run, tmp_path,
+                                                                 monkeypatch):
+    """Issue 13: a figure over all trials takes each trial's e_sum from its summary message; only
+    the first and last trial of each set are read cycle by cycle (for the paths). The report is
+    the same as from a full read, and an older log without the summary message still reports
+    (its e_sum from every cycle)."""
+    import ailc_hw.replay as replay
+    from ailc_hw.telemetry import mcap_log
+
+    out, _ = logged_run
+    full_read = []
+    real = mcap_log.read_trial
+
+    def counting(path, topics=None):
+        if topics is None or mcap_log.TOPIC_JOINTS in topics:
+            full_read.append(Path(path).name)
+        return real(path, topics)
+
+    monkeypatch.setattr(replay, "read_trial", counting)
+    write_report(load_run(out, per_trial_only=True), tmp_path / "fast")
+    assert sorted(full_read) == ["trial_00.mcap", "trial_02.mcap"]  # k = 0 and the last
+    write_report(load_run(out), tmp_path / "full")
+    for name in ("report.json", "report.md"):
+        assert (tmp_path / "fast" / name).read_text() == (tmp_path / "full" / name).read_text()
+    # an older log: no /trial/summary message
+    monkeypatch.setattr(replay, "read_trial", lambda p, topics=None: {
+        **real(p, topics), "summary": []})
+    write_report(load_run(out, per_trial_only=True), tmp_path / "old")
+    assert (tmp_path / "old" / "report.json").read_text() == \
+        (tmp_path / "full" / "report.json").read_text()

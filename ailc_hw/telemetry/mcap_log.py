@@ -17,8 +17,10 @@ from mcap.writer import CompressionType, Writer
 
 from . import ring as R
 
-TOPIC_JOINTS, TOPIC_LEARNING, TOPIC_EVENTS, TOPIC_TIMING = (
-    "/joint_states", "/learning", "/events", "/loop/timing")
+TOPIC_JOINTS, TOPIC_LEARNING, TOPIC_EVENTS, TOPIC_TIMING, TOPIC_SUMMARY = (
+    "/joint_states", "/learning", "/events", "/loop/timing", "/trial/summary")
+#: every topic but the per-cycle one: what a figure over all trials reads
+TRIAL_TOPICS = (TOPIC_LEARNING, TOPIC_EVENTS, TOPIC_TIMING, TOPIC_SUMMARY)
 _VEC = {"type": "array", "items": {"type": "number"}}
 SCHEMAS = {
     TOPIC_JOINTS: ("ailc_hw.JointState", {
@@ -46,6 +48,12 @@ SCHEMAS = {
                                  "description": "slots that ran; null = all of 0..cycles-1"},
                        "cycles": {"type": "integer"}, "lateness_ns": _VEC, "read_ns": _VEC,
                        "compute_ns": _VEC, "write_ns": _VEC, "misses": {"type": "integer"}}}),
+    TOPIC_SUMMARY: ("ailc_hw.TrialSummary", {
+        "type": "object", "title": "ailc_hw.TrialSummary",
+        "description": "the trial's e_sum as the session measured it from the same q and q_d "
+                       "(null for a trial cut short), so that a figure over all trials need not "
+                       "read every cycle",
+        "properties": {"e_sum": {"type": ["number", "null"]}, "cycles": {"type": "integer"}}}),
 }
 
 
@@ -126,13 +134,15 @@ class TrialLogWriter:
         return self.path
 
 
-def read_trial(path: Path) -> dict:
-    """Everything in one trial file; a truncated (or .part) file is recovered message by message.
-    Returns arrays of the joint states, the learning/event/timing messages, metadata, attachments,
-    and how it was read."""
+def read_trial(path: Path, topics=None) -> dict:
+    """Everything in one trial file (or only ``topics``: a complete file then skips the chunks of
+    the others through its index); a truncated (or .part) file is recovered message by message.
+    Returns arrays of the joint states, the learning/event/timing/summary messages, metadata,
+    attachments, and how it was read."""
     path = Path(path)
     out = {"path": str(path), "recovered": False, "messages": 0, "metadata": {},
-           "attachments": {}, "learning": [], "events": [], "timing": [], "rows": []}
+           "attachments": {}, "learning": [], "events": [], "timing": [], "summary": [],
+           "rows": []}
     complete = path.suffix == ".mcap"
     if complete:
         try:
@@ -142,11 +152,11 @@ def read_trial(path: Path) -> dict:
                     out["metadata"][m.name] = dict(m.metadata)
                 for a in reader.iter_attachments():
                     out["attachments"][a.name] = bytes(a.data)
-                for _, ch, msg in reader.iter_messages(log_time_order=False):
+                for _, ch, msg in reader.iter_messages(topics=topics, log_time_order=False):
                     _collect(out, ch.topic, msg.data, msg.log_time)
         except (McapError, ValueError, EOFError, OSError):
             complete = False
-            out.update(messages=0, learning=[], events=[], timing=[], rows=[])
+            out.update(messages=0, learning=[], events=[], timing=[], summary=[], rows=[])
     if not complete:
         out["recovered"] = True
         with open(path, "rb") as f:
@@ -159,7 +169,8 @@ def read_trial(path: Path) -> dict:
         with open(path, "rb") as f:
             try:
                 for _, ch, msg in NonSeekingReader(f).iter_messages(log_time_order=False):
-                    _collect(out, ch.topic, msg.data, msg.log_time)
+                    if topics is None or ch.topic in topics:
+                        _collect(out, ch.topic, msg.data, msg.log_time)
             except Exception:  # noqa: BLE001 - the truncated tail ends the intact messages
                 pass
     rows = out.pop("rows")
@@ -168,7 +179,7 @@ def read_trial(path: Path) -> dict:
 
 
 def _collect(out: dict, topic: str, data: bytes, log_time: int = 0) -> None:
-    obj = json.loads(data)
+    obj = orjson.loads(data)
     out["messages"] += 1
     if topic == TOPIC_JOINTS:
         obj["start_ns"] = log_time
@@ -179,6 +190,8 @@ def _collect(out: dict, topic: str, data: bytes, log_time: int = 0) -> None:
         out["events"].append(obj)
     elif topic == TOPIC_TIMING:
         out["timing"].append(obj)
+    elif topic == TOPIC_SUMMARY:
+        out["summary"].append(obj)
 
 
 def _stack(rows: list) -> dict:

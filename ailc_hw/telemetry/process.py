@@ -40,7 +40,8 @@ def _writer_main(ring_name: str, capacity: int, n_joints: int, commands, results
 
 def _write_loop(ring_name: str, capacity: int, n_joints: int, commands, results,
                 dashboard_opts, parent: int) -> None:
-    from .mcap_log import TOPIC_EVENTS, TOPIC_LEARNING, TOPIC_TIMING, TrialLogWriter
+    from .mcap_log import (TOPIC_EVENTS, TOPIC_LEARNING, TOPIC_SUMMARY, TOPIC_TIMING,
+                           TrialLogWriter)
 
     # parent: the control process's pid, given (not read here: a parent killed while this
     # process was still importing would make PID 1 look like the parent, for ever)
@@ -106,6 +107,8 @@ def _write_loop(ring_name: str, capacity: int, n_joints: int, commands, results,
                         writer.add(TOPIC_EVENTS, ev)
                     if p.get("timing"):
                         writer.add(TOPIC_TIMING, p["timing"])
+                    if p.get("summary"):
+                        writer.add(TOPIC_SUMMARY, p["summary"])
                     path = writer.finish()
                     results.put(("finished", str(path), writer.messages, path.stat().st_size,
                                  int(ring.header[OVERFLOW])))

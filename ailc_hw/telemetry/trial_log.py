@@ -6,7 +6,7 @@ import numpy as np
 
 
 def end_of_trial_payload(set_name: str, k: int, law: str, law_switched: bool, theta, w_prev,
-                         dt: float, timing, trip) -> dict:
+                         dt: float, timing, trip, e_sum: float | None = None) -> dict:
     ran = timing.ran
     events = []
     if law_switched and k > 0:
@@ -30,4 +30,5 @@ def end_of_trial_payload(set_name: str, k: int, law: str, law_switched: bool, th
                    "cycles": int(ran.sum()), "lateness_ns": timing.lateness_ns[ran],
                    "read_ns": timing.read_ns[ran], "compute_ns": timing.compute_ns[ran],
                    "write_ns": timing.write_ns[ran], "misses": timing.misses},
+        "summary": {"e_sum": e_sum, "cycles": int(ran.sum())},
         "set": set_name, "k": k}
