@@ -314,3 +314,23 @@ def test_volts_are_clamped_to_the_amplifier_range_and_nan_is_refused(tmp_path):
         b.write_torques(np.array([np.nan, 0, 0, 0, 0, 0]))
     assert b.state is HALState.FAULT and _safe(board)
     b.close()
+
+
+def test_the_emulated_board_keeps_wall_time_when_asked(tmp_path):
+    """--board-clock wall: task_read really blocks until the board's next sample on the host's
+    clock; whatever the loaded host does, every slot is a cycle or a counted miss, and the slot of
+    each cycle is the board's sample index (checked against the time it ran)."""
+    from ailc_hw.clock import HOST_CLOCK
+
+    b, board, robot = _rig(tmp_path, clock=HOST_CLOCK, watchdog_timeout_periods=100.0)
+    b.open()
+    b.enable()
+    code, timing = _run(b, robot, cycles=300, clock=HOST_CLOCK)
+    b.close()
+    assert code == 0 and timing.cycles + timing.misses == 300
+    ran = np.flatnonzero(timing.ran[:300])
+    start = timing.start_ns[ran]
+    # a cycle's slot is the board's sample: the slots advance with the wall clock, ~1 ms apiece
+    elapsed_ms = (start[-1] - start[0]) / 1e6
+    assert abs(elapsed_ms - (ran[-1] - ran[0])) < 3.0
+    assert elapsed_ms > 290  # it really took the board's time: 300 samples at 1 kHz
