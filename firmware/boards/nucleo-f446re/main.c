@@ -45,7 +45,8 @@ static void clock_init(void) {
     RCC_APB1ENR |= 1u << 28; /* PWR */
     PWR_CR |= 3u << 14;      /* voltage scale 1 */
     FLASH_ACR = 5u | (1u << 8) | (1u << 9) | (1u << 10); /* 5 wait states at 168 MHz, caches */
-    RCC_PLLCFGR = 16u | (336u << 6) | (0u << 16) | (0u << 22) | (7u << 24);
+    /* M 16, N 336, P /2, source HSI, Q 7, R 2 (PLLR is unused here, but 0 and 1 are invalid) */
+    RCC_PLLCFGR = 16u | (336u << 6) | (0u << 16) | (0u << 22) | (7u << 24) | (2u << 28);
     RCC_CR |= 1u << 24;
     while (!(RCC_CR & (1u << 25))) {
     }
