@@ -48,8 +48,11 @@ def measure(seconds: float, spin_us: float, fifo: int):
     q, tau = np.zeros(6), np.zeros(6)
     from ailc_hw.safety import REASONS
 
+    import time
+
     lat, comp, misses, slots, trips = [], [], 0, 0, []
     remaining = seconds
+    cpu0, wall0 = time.process_time(), time.perf_counter()
     while remaining > 1e-9:
         n = min(ctl.slots, int(round(remaining / dt)))
         sim.set_state(ref.q[0], ref.qd[0])
@@ -67,6 +70,7 @@ def measure(seconds: float, spin_us: float, fifo: int):
         misses += timing.misses
         slots += timing.last_slot + 1
         remaining -= n * dt
+    cpu = (time.process_time() - cpu0) / (time.perf_counter() - wall0)
     sim.close()
     sched = scheduler_name()
     if fifo:  # back to SCHED_OTHER for whatever runs next
@@ -75,7 +79,7 @@ def measure(seconds: float, spin_us: float, fifo: int):
         except OSError:
             pass
     lat, comp = np.concatenate(lat), np.concatenate(comp)
-    return sched, msgs, lat, comp, misses, slots, trips
+    return sched, msgs, lat, comp, misses, slots, trips, cpu
 
 
 def host_floor(seconds: float):
@@ -105,19 +109,22 @@ def main() -> None:
     args = ap.parse_args()
     print(f"machine: {platform.machine()}, {os.cpu_count()} cpus, Python {platform.python_version()},"
           f" kernel {platform.release()}")
+    # the spin window is where the sleep's overshoot goes: the rows show what each width buys,
+    # and what it costs in CPU (the loop's own process time over wall time)
     modes = [("SCHED_OTHER, sleep + spin 200 us", 200.0, 0),
+             ("SCHED_OTHER, sleep + spin 500 us", 500.0, 0),
              ("SCHED_OTHER, pure spin", 1e6, 0),
              ("SCHED_FIFO 80, sleep + spin 200 us", 200.0, 80)]
     print(f"{'mode':<38} {'lateness p50/p99/p99.9/max [us]':>36} {'miss ratio':>11} "
-          f"{'compute p50/p99 [us]':>21}  trips")
+          f"{'compute p50/p99 [us]':>21} {'CPU':>5}  trips")
     for name, spin, fifo in modes:
-        sched, msgs, lat, comp, misses, slots, trips = measure(args.seconds, spin, fifo)
+        sched, msgs, lat, comp, misses, slots, trips, cpu = measure(args.seconds, spin, fifo)
         if fifo and sched != "SCHED_FIFO":
             name += f" (refused: ran {sched})"
         p = np.percentile(lat, [50, 99, 99.9])
         cp = np.percentile(comp, [50, 99])
         print(f"{name:<38} {p[0]:8.1f} {p[1]:8.1f} {p[2]:8.1f} {lat.max():9.0f} "
-              f"{misses / max(slots, 1):10.4%} {cp[0]:10.2f} {cp[1]:10.2f}  {len(trips)} "
+              f"{misses / max(slots, 1):10.4%} {cp[0]:10.2f} {cp[1]:10.2f} {cpu:5.0%}  {len(trips)} "
               f"{sorted(set(trips)) if trips else ''}")
     lat, misses, slots = host_floor(args.seconds)
     p = np.percentile(lat, [50, 99, 99.9])
