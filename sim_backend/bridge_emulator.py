@@ -85,8 +85,8 @@ class BridgeEmulator:
         self._was_enabled = False
         self._q = np.zeros(6)
         self._zero_counts = np.zeros(6, np.int64)
-        self._last_pair = self.now()
-        self._last_hb = -np.inf
+        self._last_pair = self._now_us()
+        self._last_hb = None
         self._delayed: list[can.Message] = []
         self.sent: list[can.Message] = []  # every frame this bridge sent (for tests)
         self.received = 0
@@ -106,7 +106,7 @@ class BridgeEmulator:
         self.state = p.DISABLED
         self.fault = 0
         self.applied[:] = 0.0
-        self._last_pair = self.now()
+        self._last_pair = self._now_us()
         self._heartbeat(force=True)
 
     def placed(self) -> None:
@@ -129,7 +129,7 @@ class BridgeEmulator:
 
     def _watchdog(self) -> None:
         if (self.watchdog_s is not None and self.state == p.ENABLED
-                and self.now() - self._last_pair > self.watchdog_s):
+                and self._now_us() - self._last_pair > round(self.watchdog_s * 1e6)):
             self._enter_fault(1)
 
     def start_thread(self) -> None:
@@ -164,12 +164,17 @@ class BridgeEmulator:
         self.bus.send(msg)
 
     def _heartbeat(self, force: bool = False) -> None:
-        now = self.now()
+        now = self._now_us()
         if self._active("silent"):
             return
-        if force or now - self._last_hb >= self.heartbeat_s:
+        if force or self._last_hb is None or now - self._last_hb >= round(self.heartbeat_s * 1e6):
             self._last_hb = now
             self._send(self.ids.heartbeat, p.HEARTBEAT.pack(self.state))
+
+    def _now_us(self) -> int:
+        """The bridge's time in whole microseconds, as a board's timer counts it (and the C
+        engine compares it): the same frames from both engines, to the microsecond."""
+        return int(round(self.now() * 1e6))
 
     def _emcy(self, code: int, joint: int = 0, detail: int = 0) -> None:
         self._send(self.ids.emcy, p.EMCY.pack(code, joint, self.state, detail, 0, 0))
@@ -202,7 +207,7 @@ class BridgeEmulator:
             self._feedback(seq)  # answered with the CMD_B's seq; previous torques kept
             return
         self.seq_errors = 0
-        self._last_pair = self.now()
+        self._last_pair = self._now_us()
         raw = np.array(self._a[2] + (t1, t2, t3), float) * p.TORQUE_LSB_NM
         self._transition(ctrl)
         if self._active("estop") and self.state != p.FAULT:

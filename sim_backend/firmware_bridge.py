@@ -38,7 +38,7 @@ class FirmwareBridge(BridgeEmulator):
         # the callbacks stay referenced here: ctypes frees a CFUNCTYPE nobody holds
         self._board = fc.Board(None, fc.READ_COUNTERS(self._read_counters),
                                fc.WRITE_AMPLIFIERS(self._write_amplifiers),
-                               fc.SET_ENABLE(self._set_enable), fc.NOW_US(self._now_us),
+                               fc.SET_ENABLE(self._set_enable), fc.NOW_US(self._board_now_us),
                                fc.SEND(self._transmit), fc.HARDWARE_FAULT(self._hardware_fault),
                                fc.ESTOP_ACTIVE(self._estop))
         b = fc.Bridge()
@@ -112,8 +112,8 @@ class FirmwareBridge(BridgeEmulator):
     def _set_enable(self, ctx, on) -> None:
         self.amplifiers_enabled = bool(on)
 
-    def _now_us(self, ctx) -> int:
-        return int(round(self.now() * 1e6)) & 0xFFFFFFFF
+    def _board_now_us(self, ctx) -> int:
+        return self._now_us() & 0xFFFFFFFF  # the board's free-running 32-bit microsecond timer
 
     def _hardware_fault(self, ctx) -> int:
         injected = self._active("fault") if self._in_pair else None
@@ -163,7 +163,7 @@ class FirmwareBridge(BridgeEmulator):
     def _heartbeat(self, force: bool = False) -> None:
         # heartbeat, watchdog, e-stop, counter extension: as a board's timer would, every 100 us
         # at most (the lockstep bus services the bridge at every host send and receive)
-        now = self._now_us(None)
+        now = self._now_us()
         if not force and (now - self._last_tick_us) & 0xFFFFFFFF >= 100:
             self._last_tick_us = now
             self.lib.bridge_tick(self._b)

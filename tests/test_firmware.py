@@ -146,3 +146,61 @@ def test_the_host_library_is_the_core_built_with_the_boards_warning_flags():
     assert lib.bridge_abi_size() == fc.ctypes.sizeof(fc.Bridge)
     path = fc.build()
     assert path.exists() and Path(path).stat().st_size > 0
+
+
+from hypothesis import HealthCheck, given, settings  # noqa: E402
+from hypothesis import strategies as st  # noqa: E402
+
+_ids = st.sampled_from([0x100, 0x101, 0x555])
+_ctrl = st.sampled_from([0, 1, 1, 1, 2, 3, 4, 5, 0x81, 0x08])
+_dt = st.sampled_from([0, 0, 300, 1300, 1700, 4700, 5000, 7000, 100000, 150000])
+# anywhere in the field, and at the bridge's per-joint limits (2500, 8000, 10000) and one either side
+_edges = [sign * (lim + d) for lim in (2500, 8000, 10000) for d in (-1, 0, 1) for sign in (1, -1)]
+_tau = st.one_of(st.integers(-32767, 32767), st.sampled_from(_edges))
+# a lone frame: any of the bridge's ids or another, any DLC, reserved bits
+_single = st.builds(lambda aid, t, seq, ctrl, dlc, dt: [(aid, p.CMD.pack(*t, seq, ctrl)[:dlc], dt)],
+                    _ids, st.tuples(_tau, _tau, _tau), st.integers(0, 255), _ctrl,
+                    st.sampled_from([8, 8, 7, 0]), _dt)
+# a matched pair, as a host sends it (mostly with ENABLE: torque is what is under test)
+_pair = st.builds(lambda t, seq, ctrl, dt: [(0x100, p.CMD.pack(*t[:3], seq, ctrl), dt),
+                                            (0x101, p.CMD.pack(*t[3:], seq, ctrl), 0)],
+                  st.tuples(*[_tau] * 6), st.integers(0, 255),
+                  st.sampled_from([1, 1, 1, 1, 0, 2, 3, 5]), _dt)
+_frame_st = st.one_of(_pair, _pair, _pair, _single)
+
+_FUZZ = {}
+
+
+def _fuzz_rig():
+    if not _FUZZ:
+        _FUZZ["exp"], _FUZZ["robot"] = load_experiment(CONFIGS / "paper.yaml")
+    return _FUZZ["exp"], _FUZZ["robot"]
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(st.lists(_frame_st, min_size=1, max_size=80).map(lambda groups: sum(groups, [])))
+def test_random_frames_give_the_same_frames_and_never_unsafe_torque(frames):
+    """Differential fuzzing: any sequence of command pairs and stray frames (wrong DLCs, reserved
+    bits, unpaired halves, foreign ids, torques at the limits, pauses past the watchdog and the
+    heartbeat) gives the same frames from both engines, and neither ever applies a torque outside
+    ENABLED or beyond its per-joint limit (checked to fail when the core's clamp lets limit + 1
+    through)."""
+    exp, robot = _fuzz_rig()
+    out = {}
+    for engine in (BridgeEmulator, FirmwareBridge):
+        t = [5000.0]
+        sim = SimBackend(robot, exp.plant, 1.0 / exp.rate_hz)
+        wire = Wire()
+        emu = engine(wire, sim, p.Ids(), watchdog_s=0.005, heartbeat_s=0.1, faults=(),
+                     now=lambda: t[0])
+        emu.power_up()
+        for aid, data, dt_us in frames:
+            t[0] += dt_us * 1e-6
+            emu._heartbeat()
+            emu._watchdog()
+            emu._on_frame(_frame(aid, data))
+            assert np.all(np.abs(emu.applied) <= robot.tau_max + 1e-12)
+            if emu.state != p.ENABLED:
+                assert np.all(emu.applied == 0.0)
+        out[engine.__name__] = [(m.arbitration_id, m.dlc, bytes(m.data)) for m in wire.frames]
+    assert out["BridgeEmulator"] == out["FirmwareBridge"]
