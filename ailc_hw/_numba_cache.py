@@ -33,19 +33,28 @@ def _source_hash() -> str:
     return h.hexdigest()[:16]
 
 
-def _writable_base() -> Path:
-    """~/.cache/ailc-hw/numba (or $XDG_CACHE_HOME), else a per-user folder under the temporary
+def _writable_base(kind: str = "numba") -> Path:
+    """~/.cache/ailc-hw/KIND (or $XDG_CACHE_HOME), else a per-user folder under the temporary
     directory when there is no writable home (a service account, a read-only HOME)."""
     try:
-        base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "ailc-hw" / "numba"
+        base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "ailc-hw" / kind
         base.mkdir(parents=True, exist_ok=True)
         if os.access(base, os.W_OK):
             return base
     except (OSError, RuntimeError):  # RuntimeError: no home directory can be determined
         pass
-    base = Path(tempfile.gettempdir()) / f"ailc-hw-numba-{os.getuid()}"
+    base = Path(tempfile.gettempdir()) / f"ailc-hw-{kind}-{os.getuid()}"
     base.mkdir(parents=True, exist_ok=True)
     return base
+
+
+def source_hash() -> str:
+    """The hash of every source file of the project (a cache key that any edit changes)."""
+    return _source_hash()
+
+
+def cache_dir(kind: str) -> Path:
+    return _writable_base(kind)
 
 
 def configure_numba_cache() -> None:

@@ -210,7 +210,8 @@ class Session:
         exp = self.exp
         # from enable to the first cycle nothing may pause (a bridge's watchdog is ~5 ms):
         # the collector is frozen first, and only the trial's own arming happens in between
-        with gc_frozen(exp.realtime.freeze_gc):
+        # (unpaced, nothing waits on a deadline: the collector's full pass is not worth its time)
+        with gc_frozen(exp.realtime.freeze_gc and self.pacing != "none"):
             try:
                 if exp.reset.mode == "move":
                     self.backend.enable()

@@ -5,6 +5,8 @@ import pytest
 
 from ailc_hw.reference import ReferenceError, ellipse, generate
 
+from conftest import CONFIGS
+
 
 def test_fk_of_q_d_is_the_ellipse(robot, paper_reference):
     exp, ref = paper_reference
@@ -54,3 +56,38 @@ def test_near_singular_reference_is_refused(robot, paper_reference):
     cfg = exp.reference.model_copy(update={"min_singular_value": 0.5})
     with pytest.raises(ReferenceError, match="smallest Jacobian singular value"):
         generate(robot, cfg, 1e-2, 10.0)
+
+
+def test_the_cached_reference_is_the_generated_one_and_a_bad_file_is_regenerated(tmp_path,
+                                                                                 monkeypatch):
+    """Issue 13: the reference is kept on disk (its IK is most of a run's start-up); a cached one
+    is bit for bit the generated one, checked again on load, keyed by every input, and an
+    unreadable file is generated again."""
+    from ailc_hw import reference
+    from ailc_hw.config.experiment import load_experiment
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    exp, robot = load_experiment(CONFIGS / "paper.yaml")
+    calls = []
+    real = reference.generate
+    monkeypatch.setattr(reference, "generate", lambda *a: calls.append(a) or real(*a))
+    first = reference.cached(robot, exp.reference, 1e-3, 2.0)
+    again = reference.cached(robot, exp.reference, 1e-3, 2.0)
+    assert len(calls) == 1
+    for name in ("t", "q", "qd", "qdd", "x", "rotation"):
+        assert np.array_equal(getattr(first, name), getattr(again, name))
+    assert again.min_singular_value == first.min_singular_value
+    fresh = real(robot, exp.reference, 1e-3, 2.0)
+    assert np.array_equal(fresh.q, again.q) and np.array_equal(fresh.qdd, again.qdd)
+    reference.cached(robot, exp.reference, 1e-3, 1.0)  # another duration: another key
+    assert len(calls) == 2
+    files = list((tmp_path / "ailc-hw" / "reference").glob("*.npz"))
+    assert len(files) == 2
+    for f in files:
+        f.write_bytes(b"not a zip")
+    again = reference.cached(robot, exp.reference, 1e-3, 2.0)
+    assert len(calls) == 3 and np.array_equal(again.q, first.q)
+    # a reference its checks refuse is refused, whether generated or cached
+    strict = exp.reference.model_copy(update={"limit_margin_deg": 170.0})
+    with pytest.raises(reference.ReferenceError, match="limit_margin_deg"):
+        reference.cached(robot, strict, 1e-3, 2.0)
