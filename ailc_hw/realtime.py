@@ -64,13 +64,16 @@ def scheduler_name() -> str:
 
 
 @contextlib.contextmanager
-def gc_frozen(enabled: bool = True):
-    """No collection inside a trial: collect and freeze before, re-enable after."""
+def gc_frozen(enabled: bool = True, collect: bool = True):
+    """No collection inside a trial: collect (unless told not to) and freeze before, re-enable
+    after. Without the collection the freeze costs nothing, and the trial still never pauses for
+    the collector (a full pass over a large process can take longer than a heartbeat period)."""
     if not enabled:
         yield
         return
     was_enabled = gc.isenabled()
-    gc.collect()
+    if collect:
+        gc.collect()
     gc.freeze()
     gc.disable()
     try:

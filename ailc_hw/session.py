@@ -210,8 +210,9 @@ class Session:
         exp = self.exp
         # from enable to the first cycle nothing may pause (a bridge's watchdog is ~5 ms):
         # the collector is frozen first, and only the trial's own arming happens in between
-        # (unpaced, nothing waits on a deadline: the collector's full pass is not worth its time)
-        with gc_frozen(exp.realtime.freeze_gc and self.pacing != "none"):
+        # (unpaced, the full collection first is not worth its time; the freeze still is: an
+        # emulated bridge's heartbeat is wall-clock even in lockstep)
+        with gc_frozen(exp.realtime.freeze_gc, collect=self.pacing != "none"):
             try:
                 if exp.reset.mode == "move":
                     self.backend.enable()

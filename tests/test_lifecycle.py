@@ -400,3 +400,31 @@ def test_a_board_paced_read_may_wait_one_period_but_no_longer_than_the_timeout(t
                       policy=policy, clock=clock)
     sim.close()
     assert code == TRIP_READ_TIMEOUT and "read_timeout_ms" in timing.backend_error
+
+
+@pytest.mark.parametrize("pacing,collects", [("none", False), ("realtime", True)])
+def test_the_collector_never_runs_inside_a_trial_and_collects_first_only_when_paced(
+        tmp_path, monkeypatch, pacing, collects):
+    """Issue 13: an unpaced trial skips the full collection before it (2.5 s a default run), but
+    the collector stays frozen inside every trial: a full pass over a large process takes longer
+    than an emulated bridge's heartbeat period."""
+    import gc
+
+    from ailc_hw import realtime
+
+    calls, enabled_in_cycle = [], []
+    monkeypatch.setattr(realtime.gc, "collect", lambda *a: calls.append(a) or 0)
+
+    def wrap(sim):
+        class Probe(RecordingBackend):
+            def read_encoders(self, q):
+                enabled_in_cycle.append(gc.isenabled())
+                return self.inner.read_encoders(q)
+        return Probe(sim)
+
+    s, _, _, sets = session(tmp_path, pacing=pacing, wrap=wrap, duration=0.2, iterations=2,
+                            clock="virtual" if pacing == "none" else "wall")
+    s.run(sets)
+    assert bool(calls) is collects
+    assert enabled_in_cycle and not any(enabled_in_cycle)
+    assert gc.isenabled()
