@@ -56,17 +56,23 @@ def main() -> None:
                         "0", "--pacing", "realtime", "--quiet", "--out", str(out),
                         "--set", f"robot={robot_file}", "--set", "safety.max_consecutive_misses=1000000",
                         "--set", "safety.max_miss_ratio=1.0"] + flags
+                before = os.times()
                 with contextlib.redirect_stdout(io.StringIO()):
                     cli(argv)
+                after = os.times()  # the writer process, reaped: its CPU is the children's
+                writer_cpu = (after.children_user + after.children_system
+                              - before.children_user - before.children_system)
                 s = json.loads((out / "summary.json").read_text())
                 it = s["sets"][0]["iterations"][0]
                 size = sum(f.stat().st_size for f in out.glob("*/*.mcap"))
                 results[name].append((it["deadline_misses"], it["cycles"], it["lateness_us_p99"],
-                                      it["cycle_us_p50"], it["cycle_us_p99"], size))
+                                      it["cycle_us_p50"], it["cycle_us_p99"], size,
+                                      writer_cpu / args.seconds))
     import numpy as np
 
     print(f"{'mode':<18} {'misses per round':>26} {'miss ratio':>10} {'lateness p99 [us]':>18} "
-          f"{'cycle p50 / p99 [us]':>21} {'MCAP bytes/trial':>17} {'write rate':>11}")
+          f"{'cycle p50 / p99 [us]':>21} {'MCAP bytes/trial':>17} {'write rate':>11} "
+          f"{'writer CPU':>10}")
     for name, rows in results.items():
         misses = ",".join(str(m) for m, *_ in rows)
         ratio = sum(m for m, *_ in rows) / max(1, sum(m + c for m, c, *_ in rows))
@@ -74,9 +80,11 @@ def main() -> None:
         c50, c99 = (float(np.median([r[i] for r in rows])) for i in (3, 4))
         size = max(r[5] for r in rows)
         rate = f"{size / args.seconds / 1e3:.0f} kB/s" if size else "-"
+        cpu = float(np.median([r[6] for r in rows]))
         print(f"{name:<18} {misses:>26} {ratio:>10.3%} {p99:>18.0f} {c50:>10.2f} / {c99:<8.2f} "
-              f"{size:>17,d} {rate:>11}")
-    print("(lateness p99 and cycle times: the median over the rounds)")
+              f"{size:>17,d} {rate:>11} {cpu:>10.0%}")
+    print("(lateness p99, cycle times and the writer's CPU (its process time over the trial's "
+          "length, start-up included): the median over the rounds)")
 
 
 if __name__ == "__main__":
