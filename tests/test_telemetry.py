@@ -46,11 +46,26 @@ def test_every_trial_file_is_complete_and_holds_one_message_per_cycle(logged_run
             reader = make_reader(f)
             summ = reader.get_summary()
             topics = {c.topic for c in summ.channels.values()}
-            assert {"/joint_states", "/learning", "/events", "/loop/timing"} <= topics
+            assert {"/joint_states", "/learning", "/events", "/loop/timing",
+                    "/trial/summary"} <= topics
+            # issue 13: the per-cycle message is binary (protobuf), self-described in the file:
+            # a generic reader (Foxglove's, mcap-protobuf-support's) builds the type from it
+            joints = next(c for c in summ.channels.values() if c.topic == "/joint_states")
+            schema = summ.schemas[joints.schema_id]
+            assert (joints.message_encoding, schema.encoding, schema.name) == \
+                ("protobuf", "protobuf", "ailc_hw.JointState")
+            from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+            pool = descriptor_pool.DescriptorPool()
+            for fd in descriptor_pb2.FileDescriptorSet.FromString(schema.data).file:
+                pool.Add(fd)
+            JointState = message_factory.GetMessageClass(pool.FindMessageTypeByName(schema.name))
             times, slots = [], []
             for _, ch, msg in reader.iter_messages(topics=["/joint_states"], log_time_order=False):
                 times.append(msg.log_time)
-                slots.append(json.loads(msg.data)["slot"])
+                m = JointState.FromString(msg.data)
+                assert len(m.q) == len(m.q_d) == len(m.nu) == len(m.tau) == 6
+                slots.append(m.slot)
             meta = {m.name: m.metadata for m in reader.iter_metadata()}
             atts = {a.name: a for a in reader.iter_attachments()}
         assert len(times) == it["cycles"] == 2001  # exactly one joint state per cycle
@@ -282,9 +297,49 @@ def test_the_report_reads_the_cycles_of_only_the_trials_it_draws(logged_run, tmp
     write_report(load_run(out), tmp_path / "full")
     for name in ("report.json", "report.md"):
         assert (tmp_path / "fast" / name).read_text() == (tmp_path / "full" / name).read_text()
-    # an older log: no /trial/summary message
+    # a log without the summary message (a trial cut short): e_sum from its float32 cycles
     monkeypatch.setattr(replay, "read_trial", lambda p, topics=None: {
         **real(p, topics), "summary": []})
     write_report(load_run(out, per_trial_only=True), tmp_path / "old")
-    assert (tmp_path / "old" / "report.json").read_text() == \
-        (tmp_path / "full" / "report.json").read_text()
+    cut = json.loads((tmp_path / "old" / "report.json").read_text())
+    whole = json.loads((tmp_path / "full" / "report.json").read_text())
+    for a, b in zip(cut["tau_f_0.5"], whole["tau_f_0.5"]):
+        # float32 q and q_d: each within 1.2e-7 rad below 2 rad, and e_sum sums six joints
+        assert a["e_sum"] == pytest.approx(b["e_sum"], abs=1.5e-6)
+
+
+def test_old_json_logs_are_still_read(tmp_path):
+    """Issue 13: logs written before the binary schema (JSON joint states, q and q_d in double)
+    read back as they were written, qbar and theta included."""
+    from ailc_hw.telemetry import ring as R
+    from ailc_hw.telemetry.mcap_log import TrialLogWriter, read_trial
+
+    lay = R.Layout(6)
+    rows = np.zeros((50, lay.cols))
+    rows[:, R.COL_SLOT] = np.arange(50)
+    rows[:, R.COL_T] = np.arange(50) * 1e-3
+    rows[:, R.COL_START_NS] = 10**9 + np.arange(50) * 10**6
+    rows[:, R.COL_THETA] = 0.25
+    rng = np.random.default_rng(3)
+    for cols in (lay.q, lay.q_d, lay.qbar, lay.nu, lay.tau):
+        rows[:, cols] = rng.normal(size=(50, 6))
+    w = TrialLogWriter(tmp_path / "trial_00.mcap", {"trial": {"units": "joint_si"}}, "name: x",
+                       joint_encoding="json")
+    w.add_rows(rows)
+    path = w.finish()
+    js = read_trial(path)["joint_states"]
+    assert js["count"] == 50
+    assert np.array_equal(js["q"], rows[:, lay.q]) and np.array_equal(js["q_d"], rows[:, lay.q_d])
+    assert np.allclose(js["qbar"], rows[:, lay.qbar], rtol=1e-6) and np.all(js["theta"] == 0.25)
+
+
+def test_binary_logs_rebuild_qbar_and_theta(logged_run):
+    from ailc_hw.telemetry.mcap_log import read_trial
+
+    out, _ = logged_run
+    t = read_trial(out / "tau_f_0.5" / "trial_01.mcap")
+    js = t["joint_states"]
+    gear = np.array([100.0, 100.0, 100.0, 101.0, 100.0, 101.0])  # the paper: motor_volts
+    assert np.allclose(js["qbar"], (js["q_d"] - js["q"]) * gear)
+    theta = np.asarray(t["learning"][0]["theta"])
+    assert np.array_equal(js["theta"], theta[js["slot"]])

@@ -13,8 +13,9 @@ import numpy as np
 import orjson
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, make_reader
-from mcap.writer import CompressionType, Writer
+from mcap.writer import CompressionType, IndexType, Writer
 
+from . import joint_state_pb as pb
 from . import ring as R
 
 TOPIC_JOINTS, TOPIC_LEARNING, TOPIC_EVENTS, TOPIC_TIMING, TOPIC_SUMMARY = (
@@ -70,15 +71,26 @@ def joint_state_json(r: np.ndarray, r32: np.ndarray, lay: R.Layout) -> bytes:
 
 
 class TrialLogWriter:
+    """joint_encoding "protobuf" (ailc_hw.JointState, joint_state_pb) for /joint_states; "json"
+    writes the format of the logs before it (kept for the readers' compatibility tests)."""
+
     def __init__(self, path: Path, metadata: dict, robot_yaml: str, flush_period_s: float = 1.0,
-                 chunk_size: int = 1 << 20):
+                 chunk_size: int = 1 << 20, joint_encoding: str = "protobuf"):
         self.path = Path(path)
         self.part = self.path.with_name(self.path.name + ".part")
         self.file = open(self.part, "wb")
-        self.writer = Writer(self.file, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        # no message index: 16 uncompressed bytes per message (320 kB a 20 s trial) that a reader
+        # needs only to seek inside a chunk; the chunk index stays (the spec makes both optional)
+        self.writer = Writer(self.file, chunk_size=chunk_size, compression=CompressionType.ZSTD,
+                             index_types=IndexType.ALL & ~IndexType.MESSAGE)
         self.writer.start(profile="", library="ailc-hw")
         self.channels = {}
+        self.binary = joint_encoding == "protobuf"
         for topic, (name, schema) in SCHEMAS.items():
+            if topic == TOPIC_JOINTS and self.binary:
+                sid = self.writer.register_schema(pb.NAME, "protobuf", pb.schema_data())
+                self.channels[topic] = self.writer.register_channel(topic, "protobuf", sid)
+                continue
             sid = self.writer.register_schema(name, "jsonschema", json.dumps(schema).encode())
             self.channels[topic] = self.writer.register_channel(topic, "json", sid)
         for name, record in metadata.items():
@@ -103,15 +115,28 @@ class TrialLogWriter:
 
     def add_rows(self, rows: np.ndarray) -> None:
         channel = self.channels[TOPIC_JOINTS]
-        rows32 = rows.astype(np.float32)
         lay = R.Layout.of(rows)
-        for r, r32 in zip(rows, rows32):
-            log_time = max(int(r[R.COL_START_NS]), self._last_time)
-            self._last_time = log_time
-            self.writer.add_message(channel, log_time, joint_state_json(r, r32, lay), log_time, self._seq)
-            self._seq += 1
-            self.messages += 1
+        if self.binary:
+            # one conversion per block: protobuf takes Python floats fastest (~10 us a message)
+            head = rows[:, [R.COL_START_NS, R.COL_SLOT, R.COL_LATENESS_NS]].astype(np.int64).tolist()
+            times = rows[:, R.COL_T].tolist()
+            q, q_d, nu, tau = (rows[:, cols].astype(np.float32).tolist()
+                               for cols in (lay.q, lay.q_d, lay.nu, lay.tau))
+            for i, (start, slot, late) in enumerate(head):
+                data = pb.encode(slot, times[i], late, q[i], q_d[i], nu[i], tau[i])
+                self._put(channel, start, data)
+        else:
+            rows32 = rows.astype(np.float32)
+            for r, r32 in zip(rows, rows32):
+                self._put(channel, int(r[R.COL_START_NS]), joint_state_json(r, r32, lay))
         self.flush_if_due()
+
+    def _put(self, channel: int, start_ns: int, data: bytes) -> None:
+        log_time = max(start_ns, self._last_time)
+        self._last_time = log_time
+        self.writer.add_message(channel, log_time, data, log_time, self._seq)
+        self._seq += 1
+        self.messages += 1
 
     def add(self, topic: str, obj: dict) -> None:
         self._add(topic, self._last_time, obj)
@@ -152,8 +177,15 @@ def read_trial(path: Path, topics=None) -> dict:
                     out["metadata"][m.name] = dict(m.metadata)
                 for a in reader.iter_attachments():
                     out["attachments"][a.name] = bytes(a.data)
-                for _, ch, msg in reader.iter_messages(topics=topics, log_time_order=False):
-                    _collect(out, ch.topic, msg.data, msg.log_time)
+                start = None
+                if topics is not None and set(topics) <= set(TRIAL_TOPICS):
+                    # the end-of-trial messages carry the last cycle's log time: only the chunks
+                    # that reach it are read (the files have chunk indexes, no message indexes)
+                    stats = reader.get_summary().statistics
+                    start = stats.message_end_time if stats and stats.message_count else None
+                for _, ch, msg in reader.iter_messages(topics=topics, starting_at=start,
+                                                       log_time_order=False):
+                    _collect(out, ch, msg.data, msg.log_time)
         except (McapError, ValueError, EOFError, OSError):
             complete = False
             out.update(messages=0, learning=[], events=[], timing=[], summary=[], rows=[])
@@ -170,17 +202,49 @@ def read_trial(path: Path, topics=None) -> dict:
             try:
                 for _, ch, msg in NonSeekingReader(f).iter_messages(log_time_order=False):
                     if topics is None or ch.topic in topics:
-                        _collect(out, ch.topic, msg.data, msg.log_time)
+                        _collect(out, ch, msg.data, msg.log_time)
             except Exception:  # noqa: BLE001 - the truncated tail ends the intact messages
                 pass
     rows = out.pop("rows")
     out["joint_states"] = _stack(rows)
+    if out.pop("binary", False):
+        _rebuild(out)
     return out
 
 
-def _collect(out: dict, topic: str, data: bytes, log_time: int = 0) -> None:
-    obj = orjson.loads(data)
+def _rebuild(out: dict) -> None:
+    """What a binary log does not repeat per cycle: qbar = position scale x (q_d - q), with the
+    trial's units and the attached robot's gear ratios, and theta_k at each slot from /learning
+    (NaN where the learning message was not read)."""
+    import yaml
+
+    js = out["joint_states"]
+    if not js["count"]:
+        return
+    n = js["q"].shape[1]
+    scale = np.ones(n)
+    if out["metadata"].get("trial", {}).get("units") == "motor_volts":
+        robot = yaml.safe_load(out["attachments"].get("robot.yaml", b"{}")) or {}
+        scale = np.asarray(robot.get("drive", {}).get("gear_ratio", [np.nan] * n), float)
+    js["qbar"] = (js["q_d"] - js["q"]) * scale
+    theta = out["learning"][0].get("theta") if out["learning"] else None
+    if theta is not None:
+        theta = np.asarray(theta, float)
+        js["theta"] = theta[np.minimum(js["slot"], theta.size - 1)]
+    else:
+        js["theta"] = np.full(js["count"], np.nan)
+
+
+def _collect(out: dict, channel, data: bytes, log_time: int = 0) -> None:
+    topic = channel.topic
     out["messages"] += 1
+    if topic == TOPIC_JOINTS and channel.message_encoding == "protobuf":
+        obj = pb.decode(data)
+        obj["start_ns"] = log_time
+        out["rows"].append(obj)
+        out["binary"] = True
+        return
+    obj = orjson.loads(data)
     if topic == TOPIC_JOINTS:
         obj["start_ns"] = log_time
         out["rows"].append(obj)
@@ -203,10 +267,10 @@ def _stack(rows: list) -> dict:
     js = {"count": len(rows), "slot": np.array([r["slot"] for r in rows]),
           "t": np.array([r["t"] for r in rows], float),
           "start_ns": np.array([r["start_ns"] for r in rows], np.int64),
-          "lateness_ns": np.array([r["lateness_ns"] for r in rows], np.int64),
-          "theta": np.array([r["theta"] for r in rows], float)}
-    for key in ("q", "q_d", "qbar", "nu", "tau"):
-        js[key] = np.array([r[key] for r in rows], float)
+          "lateness_ns": np.array([r["lateness_ns"] for r in rows], np.int64)}
+    for key in ("theta", "q", "q_d", "qbar", "nu", "tau"):
+        if key in rows[0]:  # a binary log rebuilds theta and qbar (_rebuild)
+            js[key] = np.array([r[key] for r in rows], float)
     return js
 
 
