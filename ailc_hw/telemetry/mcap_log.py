@@ -59,9 +59,9 @@ SCHEMAS = {
 
 
 def joint_state_json(r: np.ndarray, r32: np.ndarray, lay: R.Layout) -> bytes:
-    """One /joint_states message (r: the ring row, r32: the same row as float32). q and q_d keep
-    every bit (the report recomputes e_sum from them to the last digit); qbar, nu, tau and theta
-    keep float32 precision (7 digits), which keeps a 20 s trial near 5 MB. orjson: ~3 us a row."""
+    """One /joint_states message in the JSON format of the logs before the binary schema (r: the
+    ring row, r32: the same row as float32): q and q_d in double, the rest in float32. Written
+    only for the readers' compatibility tests now (TrialLogWriter(joint_encoding="json"))."""
     return orjson.dumps({
         "slot": int(r[R.COL_SLOT]), "t": float(r[R.COL_T]),
         "lateness_ns": int(r[R.COL_LATENESS_NS]), "theta": r32[R.COL_THETA],

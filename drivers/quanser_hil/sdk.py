@@ -16,9 +16,6 @@ from ailc_hw.hal import HALError
 #: task_start's num_samples for "until task_stop" (the C API's INFINITE, a t_uint32 of all ones)
 INFINITE = 0xFFFFFFFF
 
-#: Quanser error codes the backend names (the C API returns them negated, as HILError carries them)
-QERR_BUFFER_OVERFLOW = 111
-
 GET_THE_SDK = (
     "the Quanser HIL API for Python (the package quanser.hardware) is not installed. It is not on "
     "PyPI: it ships with QUARC and with the Quanser SDK (Windows installer; on Linux `sudo apt-get "
