@@ -162,7 +162,7 @@ def cmd_run(args, out) -> int:
         check_backend_fits(backend, pacing, exp)
         if args.resume:
             changed = resume.check_definition(out_dir, exp, args.allow_changed_definition)
-            state = resume.load_state(out_dir, sets, theta_star, exp, ref.q.shape[0])
+            state = resume.load_state(out_dir, sets, theta_star, exp, ref.q.shape[0], robot.n)
         else:
             state, changed = None, []
             resume.save_run_definition(out_dir, exp, sets, robot.source)
@@ -264,6 +264,14 @@ def main(argv: list[str] | None = None) -> int:
             return cmd_bounds(args, out)
         if args.command == "calibrate":
             return cmd_calibrate(args, out)
+        if args.command == "sweep":
+            from .sweep import cmd_sweep
+
+            return cmd_sweep(args, out)
+        if args.command == "report" and (args.path / "sweep.json").is_file():
+            from .sweep.report import cmd_report
+
+            return cmd_report(args, out)
         if args.command in ("replay", "report"):
             return cmd_replay(args, out)
         try:

@@ -8,7 +8,7 @@ from pathlib import Path
 from .config.base import ConfigError
 
 DEFAULT_BUDGET_MB = 4096
-SUBCOMMANDS = ("run", "bounds", "calibrate", "replay", "report", "config-doc")
+SUBCOMMANDS = ("run", "bounds", "calibrate", "replay", "report", "sweep", "config-doc")
 
 
 def _add_common(p: argparse.ArgumentParser) -> None:
@@ -60,6 +60,34 @@ def _port(text: str) -> int:
     if not 1 <= port <= 65535:
         raise argparse.ArgumentTypeError(f"{text!r}: a TCP port, 1..65535")
     return port
+
+
+def _add_sweep(sub) -> None:
+    sw = sub.add_parser("sweep", help="a grid of experiments (laws x tau_f x any experiment keys x "
+                        "seeds), each an ordinary run, on local processes or a Ray cluster")
+    sw.add_argument("spec", nargs="?", default=None,
+                    help="a sweep file, or a shipped study (anticipation); options below add to it")
+    sw.add_argument("--grid", action="append", default=[], metavar="KEY=V1,V2,...",
+                    help="a grid axis: an experiment key (e.g. plant.noise_std_rad) or tau_f / "
+                    "tau_b [s], and its values (repeatable)")
+    sw.add_argument("--laws", default=None, help="learning laws, comma-separated (paper, pd, ptype, "
+                    "dtype; default paper)")
+    sw.add_argument("--seeds", type=int, default=None, help="seeds per point (default 1)")
+    sw.add_argument("--config", dest="base_config", default=None,
+                    help="base experiment file or preset (default paper)")
+    sw.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="set_keys",
+                    help="a fixed override of every point (repeatable)")
+    sw.add_argument("--out", type=Path, default=None,
+                    help="sweep directory (default runs/sweep-<date-time>); rerun into it to go on")
+    sw.add_argument("--resume", type=Path, default=None, metavar="SWEEP_DIR",
+                    help="continue SWEEP_DIR with the points not yet done")
+    sw.add_argument("--jobs", type=int, default=None,
+                    help="points run at once (default: the CPUs this process may use)")
+    sw.add_argument("--ray", default=None, metavar="ADDRESS",
+                    help="run the points as Ray tasks: a cluster address, 'auto' (the cluster of "
+                    "this node) or 'local' (start Ray here with --jobs CPUs); needs "
+                    "pip install 'ailc-hw[cluster]'")
+    sw.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -133,9 +161,16 @@ def build_parser() -> argparse.ArgumentParser:
     rp.add_argument("--dashboard", action="store_true", help="serve the re-log on 127.0.0.1")
     rp.add_argument("--dashboard-port", type=_port, default=9876, help="port of that server")
     rep = sub.add_parser("report", help="the paper's Fig. 2-4, theta_k(t) and the loop timing "
-                         "histogram as PNG + Markdown, from the MCAP logs only")
-    rep.add_argument("path", type=Path, help="run directory")
+                         "histogram as PNG + Markdown, from the MCAP logs only; for a sweep "
+                         "directory, the sweep's table, e_sum per law and the anticipation heat map")
+    rep.add_argument("path", type=Path, help="run directory, or sweep directory")
     rep.add_argument("--out", type=Path, default=None, help="report directory (default RUN/report)")
+    rep.add_argument("--at", action="append", default=[], metavar="KEY=VALUE",
+                     help="sweep: the grid point of the e_sum-against-k figure (repeatable)")
+    rep.add_argument("--heatmap", default=None, metavar="X,Y",
+                     help="sweep: the two grid axes of the anticipation-gain heat map")
+    rep.add_argument("--k", type=int, default=None, help="sweep: the iteration of the heat map")
+    _add_sweep(sub)
     b = sub.add_parser("bounds", help="the bounds (7)-(8) and the sampled-loop gain check")
     _add_common(b)
     sub.add_parser("config-doc", help="print the key-by-key configuration reference (Markdown)")

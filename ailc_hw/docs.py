@@ -13,4 +13,24 @@ def config_reference() -> str:
     parts = [reference_markdown(RobotConfig, "Robot file (configs/a465.yaml)"),
              reference_markdown(ExperimentConfig, "Experiment file (configs/paper.yaml)")]
     parts += [reference_markdown(model, title) for title, model in config_models()]
-    return head + "\n".join(parts)
+    return head + "\n".join(parts) + _laws_reference()
+
+
+def _laws_reference() -> str:
+    """One table per learning law with settings of its own (``laws.<name>`` of the experiment)."""
+    from .laws import PAPER, REGISTRY
+
+    out = ["\n## Learning laws\n", "A set names its law (`sets[].law`). The paper's law takes its "
+           "settings from `learning`; every other law from `laws.<name>`, where a key left out takes "
+           "the default shown.\n"]
+    for name, law in REGISTRY.items():
+        if name == PAPER:
+            continue
+        out.append(f"### `{name}`: {law.title}\n\nSource: {law.cite}.\n")
+        if not law.config_model.model_fields:
+            out.append("No settings of its own.\n")
+            continue
+        table = reference_markdown(law.config_model, "x").split("\n", 2)[2]
+        out.append(table.replace("| `", f"| `laws.{name}.", ))
+        out.append("Defaults: " + ", ".join(f"`{k}: {v}`" for k, v in law.defaults.items()) + "\n")
+    return "\n".join(out)

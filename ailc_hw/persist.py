@@ -46,17 +46,24 @@ def save_theta(path: Path, theta: np.ndarray) -> str:
     return hashlib.sha256(data).hexdigest()
 
 
-def save_learned(set_dir: Path, k_next: int, theta: np.ndarray, law_next: str, sup_w_history,
-                 theta_star: float, record: dict, write_summary) -> None:
-    """theta_{k_next}, then the summary that records its hash (in the trial's record), then
-    learned.json that points at it: a kill between any two leaves a consistent, resumable state."""
-    name = f"theta_{k_next:02d}.npy"
-    digest = save_theta(Path(set_dir) / name, theta)
-    record["theta_next_sha256"] = digest
+def save_arrays(set_dir: Path, k: int, arrays: dict) -> dict[str, str]:
+    """Each array of a law's state as NAME_KK.npy; returns {name: sha256}."""
+    return {name: save_theta(Path(set_dir) / f"{name}_{k:02d}.npy", a) for name, a in arrays.items()}
+
+
+def save_learned(set_dir: Path, k_next: int, law: str, arrays: dict, meta: dict, record: dict,
+                 write_summary) -> None:
+    """The law's state for trial k_next (its arrays as NAME_KK.npy), then the summary that records
+    their hashes (in the trial's record), then learned.json that points at them: a kill between any
+    two leaves a consistent, resumable state."""
+    digests = save_arrays(set_dir, k_next, arrays)
+    record["learned_sha256"] = digests
+    if "theta" in digests:
+        record["theta_next_sha256"] = digests["theta"]
     write_summary()
     atomic_write_json(Path(set_dir) / "learned.json", {
-        "k_next": k_next, "law_next": law_next, "sup_w_history": list(sup_w_history),
-        "theta_file": name, "theta_sha256": digest, "theta_star": theta_star})
+        "k_next": k_next, "law": law, "files": {n: f"{n}_{k_next:02d}.npy" for n in digests},
+        "sha256": digests, "meta": meta})
 
 
 def index_on_disk(run_dir: Path) -> list[dict]:
@@ -80,25 +87,37 @@ def sha256_file(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-def load_learned(set_dir: Path) -> tuple[int, np.ndarray, dict]:
-    """The learned state of the last finished trial of a set: (k_next, theta_{k_next}, record),
-    read only from the set's own theta_{k_next} file, which must match its recorded hash;
+def _upgraded(record: dict) -> dict:
+    """learned.json as written before laws were plug-ins (the paper's law only) in today's form."""
+    if "theta_file" not in record or "files" in record:
+        return record
+    return {"k_next": record.get("k_next"), "law": "paper",
+            "files": {"theta": record["theta_file"]}, "sha256": {"theta": record.get("theta_sha256")},
+            "meta": {k: record[k] for k in ("law_next", "sup_w_history", "theta_star") if k in record}}
+
+
+def load_learned(set_dir: Path) -> tuple[int, dict, dict]:
+    """The learned state of the last finished trial of a set: (k_next, {name: array}, record),
+    read only from the set's own NAME_{k_next} files, each of which must match its recorded hash;
     pickled arrays are never loaded. Raises ValueError naming what is wrong."""
     set_dir = Path(set_dir)
+    where = set_dir / "learned.json"
     try:
-        record = json.loads((set_dir / "learned.json").read_text())
-        k_next = record["k_next"]
+        record = _upgraded(json.loads(where.read_text()))
+        k_next, files, digests = record["k_next"], dict(record["files"]), dict(record["sha256"])
     except (OSError, ValueError, KeyError, TypeError) as exc:
-        raise ValueError(f"{set_dir / 'learned.json'}: unreadable ({exc})") from None
+        raise ValueError(f"{where}: unreadable ({exc})") from None
     if not isinstance(k_next, int) or k_next < 1:
-        raise ValueError(f"{set_dir / 'learned.json'}: k_next = {k_next!r} is not a trial number")
-    name = f"theta_{k_next:02d}.npy"
-    if record.get("theta_file") != name:
-        raise ValueError(f"{set_dir / 'learned.json'}: theta_file = {record.get('theta_file')!r}; "
-                         f"only the set's own {name} is read")
-    path = set_dir / name
-    digest = sha256_file(path) if path.is_file() else None
-    if digest is None or digest != record.get("theta_sha256"):
-        raise ValueError(f"{path}: missing, or its content does not match the hash recorded when "
-                         "it was learned (edited or corrupted)")
-    return k_next, np.load(path, allow_pickle=False), record
+        raise ValueError(f"{where}: k_next = {k_next!r} is not a trial number")
+    arrays = {}
+    for name, file in files.items():
+        own = f"{name}_{k_next:02d}.npy"
+        if not str(name).isidentifier() or file != own:
+            raise ValueError(f"{where}: file {file!r} for {name!r}; only the set's own {own} is read")
+        path = set_dir / own
+        digest = sha256_file(path) if path.is_file() else None
+        if digest is None or digest != digests.get(name):
+            raise ValueError(f"{path}: missing, or its content does not match the hash recorded "
+                             "when it was learned (edited or corrupted)")
+        arrays[name] = np.load(path, allow_pickle=False)
+    return k_next, arrays, record

@@ -3,8 +3,8 @@
 Every run directory holds its own definition: `experiment.yaml` (the resolved experiment, with the
 sets actually run) and `robot.yaml` (a copy of the robot file), written before the first trial.
 The learned state of each set is on disk after every finished trial (`<set>/learned.json` and
-`theta_KK.npy`), and `summary.json` holds the iterations run so far. A resumed run reads all of it,
-reruns nothing that finished, and continues each set at its k_next with theta_{k_next}: a trip, a
+the law's arrays, e.g. `theta_KK.npy`), and `summary.json` holds the iterations run so far. A resumed run reads all of it,
+reruns nothing that finished, and continues each set at its k_next with its law's state: a trip, a
 signal or a crash costs the trial it happened in, not the learning before it."""
 
 from __future__ import annotations
@@ -14,12 +14,11 @@ import shutil
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import yaml
 
 from .config.base import ConfigError
 from .persist import atomic_write_bytes, load_learned
-from .resume_checks import changed_keys, check_theta, save_definition
+from .resume_checks import changed_keys, save_definition
 
 EXPERIMENT_FILE = "experiment.yaml"
 ROBOT_FILE = "robot.yaml"
@@ -30,16 +29,13 @@ _FIXED = {"set_keys": "--set", "tau_f": "--tau-f", "duration": "--duration", "re
 
 @dataclass
 class SetState:
-    """What a set had done: its iterations, where (9) froze it, and the learned state to go on
-    from (k_next, theta_{k_next}, the law C_{k_next} and sup|w| so far); k_next = 0 if nothing was
-    learned yet."""
+    """What a set had done: its iterations, where its law froze, and the learned state to go on
+    from (k_next and the set's law, restored and checked); k_next = 0 if nothing was learned yet."""
 
     iterations: list
     frozen_at: int | None
     k_next: int = 0
-    theta: np.ndarray | None = None
-    law_next: str = "-"
-    sup_w_history: list | None = None
+    law: object | None = None  # an ailc_hw.laws.LearningLaw holding the signal of trial k_next
     trips: list | None = None
 
 
@@ -84,10 +80,13 @@ def check_definition(run_dir: Path, exp, allow: bool) -> list[str]:
     return changed
 
 
-def load_state(run_dir: Path, sets, theta_star: float, exp=None,
-               slots: int | None = None) -> dict[str, SetState]:
-    """The state of every set of run_dir that did anything; every learned theta is checked
-    (ailc_hw.resume_checks) before anything can drive torque from it."""
+def load_state(run_dir: Path, sets, theta_star: float, exp, slots: int,
+               n: int) -> dict[str, SetState]:
+    """The state of every set of run_dir that did anything; every set's learned state is checked
+    by its own law (e.g. ailc_hw.resume_checks for the paper's theta) before anything can drive
+    torque from it."""
+    from . import laws
+
     path = Path(run_dir) / "summary.json"
     if not path.exists():  # stopped before the first trial was learned from: start each set over
         return {}
@@ -105,21 +104,22 @@ def load_state(run_dir: Path, sets, theta_star: float, exp=None,
         set_dir = Path(run_dir) / tset.name
         if (set_dir / "learned.json").exists():
             try:
-                k_next, theta, record = load_learned(set_dir)
+                k_next, arrays, record = load_learned(set_dir)
             except ValueError as exc:
                 raise ConfigError(f"--resume refused: {exc}") from None
-            if abs(record["theta_star"] - theta_star) > 1e-12 * max(1.0, abs(theta_star)):
-                raise ConfigError(f"--resume: theta* is {theta_star:.6g} now, "
-                                  f"{record['theta_star']:.6g} in {set_dir}")
-            logged = {r.get("k"): r.get("theta_next_sha256") for r in st.iterations}
-            if logged.get(k_next - 1) != record.get("theta_sha256"):
-                raise ConfigError(f"--resume refused: {set_dir / record['theta_file']}: its hash "
-                                  "differs from the one summary.json recorded for that trial")
-            if exp is not None:
-                check_theta(theta, str(set_dir / record["theta_file"]), slots, theta_star,
-                            exp.learning.gamma, exp.controller.sigma, record["sup_w_history"])
-            st.k_next, st.theta = k_next, theta
-            st.law_next, st.sup_w_history = record["law_next"], list(record["sup_w_history"])
+            if record["law"] != tset.law:
+                raise ConfigError(f"--resume refused: {set_dir} was learned by law "
+                                  f"{record['law']!r}, the set now names {tset.law!r}")
+            logged = {r.get("k"): r.get("learned_sha256") or {"theta": r.get("theta_next_sha256")}
+                      for r in st.iterations}
+            if logged.get(k_next - 1) != record["sha256"]:
+                raise ConfigError(f"--resume refused: {set_dir}: the hashes of its learned state "
+                                  "differ from the ones summary.json recorded for that trial")
+            ctx = laws.LawContext(1.0 / exp.rate_hz, slots, n, tset.tau_b_s, tset.tau_f_s,
+                                  theta_star, exp.controller.sigma)
+            law = laws.build(tset.law, exp, ctx)
+            law.restore(arrays, record["meta"], str(set_dir / f"learned.json (k_next = {k_next})"))
+            st.k_next, st.law = k_next, law
         # iterations past the learned state (a tripped trial) are rerun, not kept twice
         st.iterations = [r for r in st.iterations if r["k"] < st.k_next]
         state[tset.name] = st

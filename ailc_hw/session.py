@@ -1,9 +1,10 @@
-"""Trials: reset -> check (10) -> trial -> learn (4)-(9) -> persist -> next. The only place that
-knows the iteration index k.
+"""Trials: reset -> check (10) -> trial -> learn (the set's law, e.g. (4)-(9)) -> persist -> next.
+The only place that knows the iteration index k.
 
-Numbering: trial k runs with theta_k (theta_0 = 0), k = 0..K-1. After trial k the off-line w_k
-gives theta_{k+1} by the law C_{k+1} of rule (9). The "law" of iteration k is C_k, the law that
-produced theta_k ("-" for k = 0).
+Numbering: trial k runs with the law's signal of iteration k (theta_0 = 0, u_ff,0 = 0), k = 0..K-1.
+After trial k the law learns the signal of k+1 from it (the paper's: w_k gives theta_{k+1} by the
+law C_{k+1} of rule (9)). The "law" of iteration k is the label of the rule that produced its
+signal (C_k for the paper's law; "-" for k = 0).
 
 Every way out (end, trip, deadline abort, exception, Ctrl-C, SIGTERM) closes the backend, which
 writes zero torque and disables it, and summary.json and session.log say why. theta_{k+1} is on
@@ -21,14 +22,14 @@ from pathlib import Path
 
 import numpy as np
 
-from . import learning
+from . import laws, learning
 from .clock import HOST_CLOCK
 from .config.experiment import ExperimentConfig, TrialSet
 from .estimators import dirty_derivative_offline, smoother_derivative
 from .hal import HALState
 from .loop import DeadlinePolicy, TrialTiming, run_cycles
 from .measures import e_sum, reset_condition
-from .persist import atomic_write_json, index_on_disk, save_learned, save_theta
+from .persist import atomic_write_json, index_on_disk, save_arrays, save_learned
 from .provenance import git_revision, version
 from .telemetry.trial_log import end_of_trial_payload
 from .realtime import gc_frozen, harden, scheduler_name
@@ -176,7 +177,8 @@ class Session:
 
     def _trial_metadata(self, tset: TrialSet, k: int) -> dict:
         return {"config": {"json": json.dumps(self.exp.model_dump())},
-                "trial": {"set": tset.name, "k": str(k), "tau_b": repr(tset.tau_b_s),
+                "trial": {"set": tset.name, "k": str(k), "law": tset.law,
+                          "tau_b": repr(tset.tau_b_s),
                           "tau_f": repr(tset.tau_f_s), "dt": repr(self.dt),
                           "backend": self.backend.name, "units": self.exp.units,
                           "theta_star": repr(self.theta_star), **self._run_meta}}
@@ -203,8 +205,8 @@ class Session:
         return smoother_derivative(qbar, self.dt, lcfg.smoother_window_s)
 
     # --- one trial ----------------------------------------------------------------------------------
-    def _run_trial(self, name: str, k: int, ctl: TrialController, theta: np.ndarray, q: np.ndarray,
-                   tau: np.ndarray, timing: TrialTiming) -> tuple[int, dict]:
+    def _run_trial(self, name: str, k: int, ctl: TrialController, law: laws.LearningLaw,
+                   q: np.ndarray, tau: np.ndarray, timing: TrialTiming) -> tuple[int, dict]:
         """Bring the arm to the start (move or place), check (10), enable and run the trial's
         cycles; the backend is disabled on every way out. Returns the loop's code and statistics."""
         exp = self.exp
@@ -226,7 +228,7 @@ class Session:
                         f"{lhs:.4g} > delta_q = {exp.reset.delta_q} (reset.delta_q); bring the "
                         "arm closer to q_d(0) or relax reset.delta_q")
                 self.backend.start_trial(k, ctl.slots)  # e.g. the simulator's noise and faults
-                ctl.begin(theta, self.backend.last_command)
+                ctl.begin(law.theta, law.u_ff, self.backend.last_command)
                 timing.reset()
                 if exp.reset.mode != "move":
                     self.backend.enable()
@@ -251,21 +253,24 @@ class Session:
                                          for key in counters}
         return code, stats
 
-    def _measure_trial(self, ctl: TrialController, timing: TrialTiming) -> tuple[dict, np.ndarray]:
-        """Between trials: e_sum and the per-joint sups from the recorded trial, and w_k, the
-        off-line estimate of qbar' that the learning laws take."""
+    def _measure_trial(self, ctl: TrialController, timing: TrialTiming,
+                       k: int) -> tuple[dict, laws.FinishedTrial]:
+        """Between trials: e_sum and the per-joint sups from the recorded trial, and the trial as
+        the laws take it, with w_k, the off-line estimate of qbar'."""
         q_tilde = self.ref.q - fill_skipped(ctl.q_log, timing.ran)
         q_tilde_dot = smoother_derivative(q_tilde, self.dt, self.exp.learning.smoother_window_s)
-        w = self._estimate_w(fill_skipped(ctl.qbar_log, timing.ran))
-        return {"e_sum": e_sum(q_tilde), "sup_qtilde": np.max(np.abs(q_tilde), axis=0).tolist(),
-                "sup_qtilde_dot": np.max(np.abs(q_tilde_dot), axis=0).tolist(),
-                "sup_w": learning.sup_norm(w)}, w
+        qbar = fill_skipped(ctl.qbar_log, timing.ran)
+        w = self._estimate_w(qbar)
+        measured = {"e_sum": e_sum(q_tilde), "sup_qtilde": np.max(np.abs(q_tilde), axis=0).tolist(),
+                    "sup_qtilde_dot": np.max(np.abs(q_tilde_dot), axis=0).tolist(),
+                    "sup_w": learning.sup_norm(w)}
+        return measured, laws.FinishedTrial(k, qbar, w, measured["sup_w"], measured["e_sum"])
 
     # --- one set ------------------------------------------------------------------------------------
     def run_set(self, tset: TrialSet) -> SetResult:
         exp = self.exp
-        c, lcfg = exp.controller, exp.learning
-        res = SetResult(tset.name, tset.tau_b_s, tset.tau_f_s)
+        c = exp.controller
+        res = SetResult(tset.name, tset.tau_b_s, tset.tau_f_s, tset.law)
         self.sets.append(res)
         set_dir = self.out_dir / tset.name
         set_dir.mkdir(parents=True, exist_ok=True)
@@ -274,26 +279,26 @@ class Session:
         timing = TrialTiming.allocate(ctl.slots)
         q = np.zeros(self.robot.n)
         tau = np.zeros(self.robot.n)
-        theta = np.zeros(ctl.slots)
+        law = laws.build(tset.law, exp, laws.LawContext(self.dt, ctl.slots, self.robot.n,
+                                                        tset.tau_b_s, tset.tau_f_s,
+                                                        self.theta_star, c.sigma))
         ctl.warm_up()
         if exp.reset.mode == "move":
             self.move.warm_up(self.ref.q[0])
         if self.telemetry is not None:
             ctl.attach_ring(self.telemetry.ring)
         w_prev = None
-        sup_w_history: list[float] = []
-        law = prev_law = "-"
+        prev_label = "-"
         k_first = 0
         st = self.resume.get(tset.name)
         if st is not None:  # go on from the learned state of a stopped run (ailc_hw.resume)
             res.iterations, res.frozen_at, res.trips = st.iterations, st.frozen_at, st.trips or []
-            if st.theta is not None:
-                theta, k_first, law = st.theta.copy(), st.k_next, st.law_next
-                sup_w_history = list(st.sup_w_history)
-                prev_law = res.iterations[-1]["law"] if res.iterations else "-"
+            if st.law is not None:
+                law, k_first = st.law, st.k_next
+                prev_label = res.iterations[-1]["law"] if res.iterations else "-"
             log.info("set %s: resumed at k=%d", tset.name, k_first)
         if k_first == 0:
-            save_theta(set_dir / "theta_00.npy", theta)
+            save_arrays(set_dir, 0, law.state()[0])
         for k in range(k_first, exp.iterations):
             self._check_stop()
             trial_file = set_dir / f"trial_{k:02d}.mcap"
@@ -304,40 +309,35 @@ class Session:
             ctl.stamp[3] = 0.0
             self.report("trial", set=tset.name, k=k, slots=ctl.slots,
                         cycles_done=ctl.stamp if self.pacing == "none" else None)
-            code, stats = self._run_trial(tset.name, k, ctl, theta, q, tau, timing)
+            code, stats = self._run_trial(tset.name, k, ctl, law, q, tau, timing)
             self._check_stop()
             trip = self._trip(code, timing, "trial") if code else None  # one record, logged twice
-            self._end_trial_log(tset, k, law, law != prev_law, theta, w_prev, timing, trip,
-                                trial_file, ctl)
-            prev_law = law
+            label = law.label
+            self._end_trial_log(tset, k, label, label != prev_label, law.theta, w_prev, timing,
+                                trip, trial_file, ctl)
+            prev_label = label
             if trip is not None:
                 log.error("set %s trial k=%d: %s", tset.name, k, trip)
                 res.trips.append({"k": k, **trip.as_dict()})
-                res.iterations.append({"k": k, "tripped": trip.as_dict(), "law": law,
-                                       "theta_max": float(theta.max()), **stats})
+                res.iterations.append({"k": k, "tripped": trip.as_dict(), "law": label,
+                                       **law.record(), **stats})
                 self.write_summary()
                 self.report("trip", set=tset.name, k=k, trip=trip)
                 if not exp.safety.continue_after_trip or self.backend.state is HALState.FAULT:
                     raise TripError(trip)  # a faulted device is never re-enabled by the loop
-                continue  # theta_k stays: nothing is learned from a tripped trial
-            # --- between trials: measure, learn (4)-(9), persist -----------------------------------
-            measured, w_prev = self._measure_trial(ctl, timing)
-            sup_w_history.append(measured["sup_w"])
-            record = {"k": k, **measured, "law": law, "theta_max": float(theta.max()), **stats}
+                continue  # the signal stays: nothing is learned from a tripped trial
+            # --- between trials: measure, learn, persist ---------------------------------------------
+            measured, finished = self._measure_trial(ctl, timing, k)
+            w_prev = finished.w
+            record = {"k": k, **measured, "law": label, **law.record(), **stats}
             res.iterations.append(record)
-            next_law = learning.choose_law(sup_w_history, lcfg.v0)
-            if next_law == learning.L1:
-                theta = learning.l1(theta, w_prev, self.dt, lcfg.gamma, c.sigma, self.theta_star,
-                                    tset.tau_b_s, tset.tau_f_s)
-            else:
-                theta = learning.l2(theta)
-                if res.frozen_at is None:
-                    res.frozen_at = k + 1
-            law = next_law
-            save_learned(set_dir, k + 1, theta, next_law, sup_w_history, self.theta_star, record,
-                         self.write_summary)
+            law.learn(finished)
+            if law.frozen and res.frozen_at is None:
+                res.frozen_at = k + 1
+            arrays, meta = law.state()
+            save_learned(set_dir, k + 1, tset.law, arrays, meta, record, self.write_summary)
             log.info("set %s trial k=%d: e_sum %.6g, sup|w| %.4g, next law %s", tset.name, k,
-                     record["e_sum"], measured["sup_w"], next_law)
+                     record["e_sum"], measured["sup_w"], law.label)
             self.report("iteration", set=tset.name, record=record)
         res.ended = "completed"
         return res

@@ -36,12 +36,14 @@ class SetResult:
     name: str
     tau_b: float
     tau_f: float
+    law: str = "paper"
     iterations: list = field(default_factory=list)
-    frozen_at: int | None = None  # first k whose theta was produced by L2
+    frozen_at: int | None = None  # first k whose signal came from a frozen law (L2 of (9))
     trips: list = field(default_factory=list)
     ended: str = "running"
 
     def as_dict(self) -> dict:
         return {"name": self.name, "tau_b": self.tau_b, "tau_f": self.tau_f,
-                "frozen_at": self.frozen_at, "ended": self.ended, "trips": self.trips,
+                "law": self.law, "frozen_at": self.frozen_at, "ended": self.ended,
+                "trips": self.trips,
                 "iterations": self.iterations}

@@ -1,4 +1,5 @@
-"""One trial's control cycle: qbar (2) -> nu (13)-(14) -> tau (3), in controller units, into
+"""One trial's control cycle: qbar (2) -> nu (13)-(14) -> tau (3) plus the learned feed-forward
+u_ff of a textbook ILC law (zero for the paper's law; ailc_hw.laws), in controller units, into
 preallocated records. The cycle is one compiled call: no allocation, no logging, no I/O."""
 
 from __future__ import annotations
@@ -15,10 +16,10 @@ from .units import ControllerUnits
 
 @njit(cache=True)
 def control_cycle(i, t, q, q_d, qd_d, pos_scale, torque_scale, filt, fa, fc, rho, kp, kd, sigma,
-                  theta, q_log, qbar_log, nu_log, tau_log, tau_out, limits, sstate, sparams, sinfo,
+                  theta, u_ff, q_log, qbar_log, nu_log, tau_log, tau_out, limits, sstate, sparams, sinfo,
                   slast, ring, ring_header, stamp):
-    """Cycle i: measured error (2) in controller units, nu by (13)-(14), tau by (3) -> joint N m,
-    then the supervisor. Returns 0 or a trip code (tau_out then zero)."""
+    """Cycle i: measured error (2) in controller units, nu by (13)-(14), tau by (3) plus the
+    learned feed-forward u_ff(t_i) -> joint N m, then the supervisor. Returns 0 or a trip code (tau_out then zero)."""
     n = q.shape[0]
     qbar = qbar_log[i]
     nu = nu_log[i]
@@ -32,7 +33,7 @@ def control_cycle(i, t, q, q_d, qd_d, pos_scale, torque_scale, filt, fa, fc, rho
     u = tau_log[i]
     torque_into(qbar, nu, theta[i], kp, kd, sigma, u)
     for j in range(n):
-        u[j] *= torque_scale[j]
+        u[j] = (u[j] + u_ff[i, j]) * torque_scale[j]
         tau_out[j] = u[j]
     code = supervise(q, t, q_d[i], qd_d[i], tau_out, limits, sstate, sparams, sinfo, slast)
     for j in range(n):
@@ -59,6 +60,7 @@ class TrialController:
         self.fa, self.fc = filter_coefficients(rho_nu, dt)
         self.filt = np.zeros(2 * n)
         self.theta = np.zeros(slots)
+        self.u_ff = np.zeros((slots, n))
         self.q_log = np.zeros((slots, n))
         self.qbar_log = np.zeros((slots, n))
         self.nu_log = np.zeros((slots, n))
@@ -78,10 +80,11 @@ class TrialController:
         else:
             self._rows, self._header = ring.rows, ring.header
 
-    def begin(self, theta: np.ndarray, last_command: np.ndarray) -> None:
-        """Arm a trial: theta_k on the grid, records cleared; the filter and the supervisor
+    def begin(self, theta: np.ndarray, u_ff: np.ndarray, last_command: np.ndarray) -> None:
+        """Arm a trial: the law's theta_k and u_ff,k on the grid, records cleared; the filter and the supervisor
         re-seed from the first measured sample."""
         self.theta[:] = theta
+        self.u_ff[:] = u_ff
         for a in (self.q_log, self.qbar_log, self.nu_log, self.tau_log):
             a[:] = 0.0
         self.filt[:] = 0.0
@@ -91,14 +94,14 @@ class TrialController:
         """Run the compiled cycle once before the first trial: loading cached machine code takes
         tens of ms, which inside a paced trial would be a burst of missed deadlines."""
         self.cycle(0, 0.0, self.q_d[0].copy(), np.zeros(self.q_d.shape[1]))
-        self.begin(self.theta, np.zeros(self.q_d.shape[1]))
+        self.begin(self.theta, self.u_ff, np.zeros(self.q_d.shape[1]))
 
     def cycle(self, i: int, t: float, q: np.ndarray, tau: np.ndarray) -> int:
         s = self.sup
         return control_cycle(i, t, q, self.q_d, self.qd_d, self._ps, self._ts, self.filt, self.fa,
                              self.fc, self.rho, self.kp, self.kd, self.sigma, self.theta,
-                             self.q_log, self.qbar_log, self.nu_log, self.tau_log, tau, s.limits,
-                             s.state, s.params, s.info, s.last_time, self._rows, self._header,
+                             self.u_ff, self.q_log, self.qbar_log, self.nu_log, self.tau_log, tau,
+                             s.limits, s.state, s.params, s.info, s.last_time, self._rows, self._header,
                              self.stamp)
 
 

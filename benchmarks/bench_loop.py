@@ -58,7 +58,7 @@ def measure(seconds: float, spin_us: float, fifo: int):
         sim.set_state(ref.q[0], ref.qd[0])
         sim.start_trial(0, n)
         sim.enable()
-        ctl.begin(np.zeros(ctl.slots), sim.last_command)
+        ctl.begin(ctl.theta, ctl.u_ff, sim.last_command)
         timing = TrialTiming.allocate(n)
         with gc_frozen(True):
             code = run_cycles(sim, ctl.cycle, n, dt, "realtime", timing, q, tau, spin_us)

@@ -53,11 +53,11 @@ def main() -> None:
                           s.dt, s.supervisor)
     ring = SharedRing(512, 6)  # the telemetry ring: 1000 calls fill it, then count the overflow
     ctl.attach_ring(ring)
-    ctl.begin(np.zeros(ctl.slots), np.zeros(6))
+    ctl.begin(np.zeros(ctl.slots), np.zeros((ctl.slots, 6)), np.zeros(6))
     sup = ctl.sup
     q, tau = s.ref.q[0].copy(), np.zeros(6)
     rest = (q, ctl.q_d, ctl.qd_d, ctl._ps, ctl._ts, ctl.filt, ctl.fa, ctl.fc, ctl.rho, ctl.kp,
-            ctl.kd, ctl.sigma, ctl.theta, ctl.q_log, ctl.qbar_log, ctl.nu_log, ctl.tau_log, tau,
+            ctl.kd, ctl.sigma, ctl.theta, ctl.u_ff, ctl.q_log, ctl.qbar_log, ctl.nu_log, ctl.tau_log, tau,
             sup.limits, sup.state, sup.params, sup.info, sup.last_time, ctl._rows, ctl._header,
             ctl.stamp)
     sim.x[:6] = s.ref.q[0]

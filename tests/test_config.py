@@ -157,15 +157,20 @@ def test_schema_version_older_files_load_newer_are_refused(tmp_path):
     data.pop("schema_version", None)
     data["bounds"].pop("friction_in_k_d", None)
     data["plant"].pop("faults", None)
+    data.pop("laws", None)  # schema 2: no law plug-ins; every set is the paper's
+    for entry in data["sets"]:
+        entry.pop("law", None)
     old = tmp_path / "old.yaml"
     old.write_text(yaml.safe_dump(data))
     exp, _ = load_experiment(old)
     assert exp.schema_version == SCHEMA_VERSION and exp.plant.faults == []
     assert exp.bounds.friction_in_k_d is False
+    assert [s.law for s in exp.sets] == ["paper", "paper"] and exp.laws["ptype"]["gain"] > 0
     data["schema_version"] = SCHEMA_VERSION + 1
     new = tmp_path / "new.yaml"
     new.write_text(yaml.safe_dump(data))
-    with pytest.raises(ConfigError, match=r"schema_version = 3.*le=2"):
+    with pytest.raises(ConfigError, match=rf"schema_version = {SCHEMA_VERSION + 1}.*"
+                                          rf"le={SCHEMA_VERSION}"):
         load_experiment(new)
 
 

@@ -258,7 +258,8 @@ def test_a_full_disk_ends_the_run_in_one_line_and_loses_no_finished_trial(tmp_pa
         assert proc.returncode in (7, 8), err  # log lost, or the summary itself could not be written
         lines = [line for line in err.strip().splitlines() if line.startswith("ailc-hw:")]
         assert "Traceback" not in err and lines, err
-        k_next, theta, _ = load_learned(out / "tau_f_0")
+        k_next, arrays, _ = load_learned(out / "tau_f_0")
+        theta = arrays["theta"]
         assert 1 <= k_next < 6 and np.isfinite(theta).all()
         roomy = tmp_path / "roomy"
         shutil.copytree(out, roomy)

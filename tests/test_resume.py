@@ -112,10 +112,10 @@ def test_resume_refuses_a_theta_it_did_not_learn(stopped_run, capsys, forge):
         np.save(path, theta.astype(np.int8))
     elif forge == "outside":
         (stopped_run.parent / "evil.npy").write_bytes(path.read_bytes())
-        learned["theta_file"] = "../../evil.npy"
+        learned["files"]["theta"] = "../../evil.npy"
         (set_dir / "learned.json").write_text(json.dumps(learned))
     else:
-        learned["theta_file"] = "theta_01.npy"
+        learned["files"]["theta"] = "theta_01.npy"
         (set_dir / "learned.json").write_text(json.dumps(learned))
     assert main(["run", "--resume", str(stopped_run), "--iterations", "4", "--quiet"]) == 2
     err = capsys.readouterr().err

@@ -31,7 +31,9 @@ def assert_safe_end(s, sim, summary, cause_text, finished_trials):
     assert cause_text in on_disk["ended"]
     assert cause_text in (s.out_dir / "session.log").read_text()
     set_dir = s.out_dir / summary["sets"][0]["name"]
-    k_next, theta, _ = load_learned(set_dir) if finished_trials else (0, np.load(set_dir / "theta_00.npy"), None)
+    k_next, arrays, _ = load_learned(set_dir) if finished_trials else \
+        (0, {"theta": np.load(set_dir / "theta_00.npy")}, None)
+    theta = arrays["theta"]
     if finished_trials == "some":
         assert k_next >= 1
     else:
@@ -272,7 +274,8 @@ def test_signals_to_a_running_ailc_hw(tmp_path, signame, to_group, rc):
     assert summary["ended"] == f"interrupted by {signame}"
     assert summary["backend_final"] == {"state": "closed", "last_command": [0.0] * 6}
     assert "backend closed with zero torque" in (out / "session.log").read_text()
-    k_next, theta, _ = load_learned(out / "tau_f_0")
+    k_next, arrays, _ = load_learned(out / "tau_f_0")
+    theta = arrays["theta"]
     assert k_next >= 1 and theta.max() > 0
     # the writer finished every trial file, the cut one included: nothing left as .part
     assert not list(out.rglob("*.mcap.part"))

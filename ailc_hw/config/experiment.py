@@ -6,9 +6,9 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Annotated, Literal, Union
 
-from pydantic import Field, model_validator
+from pydantic import Field, ValidationError, field_validator, model_validator
 
-from .base import ConfigError, Doc, Strict, read_yaml, validate
+from .base import ConfigError, Doc, Strict, format_validation_error, read_yaml, validate
 
 Vec3 = Annotated[list[float], Field(min_length=3, max_length=3)]
 
@@ -17,6 +17,8 @@ class TrialSet(Strict):
     name: str = Doc("label of the set in tables and logs")
     tau_b_s: float = Doc("backward window tau_b of (4) [s]", ge=0, le=100)
     tau_f_s: float = Doc("forward (anticipative) window tau_f of (4) [s]", ge=0, le=100)
+    law: str = Doc("the set's learning law: paper (laws (4)-(9), settings in `learning`), pd, ptype"
+                   " or dtype (settings in `laws.<name>`); see ailc_hw.laws", default="paper")
 
 
 class Controller(Strict):
@@ -155,7 +157,7 @@ class Bounds(Strict):
 
 #: the experiment schema this code writes; a key added later gets a default, so older files
 #: (a saved run's experiment.yaml) still load; a newer schema than this is refused
-SCHEMA_VERSION = 2
+SCHEMA_VERSION = 3  # 3: sets[].law and the laws section
 
 
 class ExperimentConfig(Strict):
@@ -173,7 +175,11 @@ class ExperimentConfig(Strict):
     sets: Annotated[list[TrialSet], Field(min_length=1)] = Doc("trial sets run one after another")
     controller: Controller = Doc("gains of (3)")
     estimator: Estimator = Doc("on-line velocity-error estimate")
-    learning: Learning = Doc("laws (4)-(9)")
+    learning: Learning = Doc("laws (4)-(9) (the settings of the law `paper`)")
+    laws: dict[str, dict] = Doc(
+        "settings of the other learning laws, one section per law name (`laws.ptype.gain`, ...); "
+        "a law not given takes its defaults (docs/config-reference.md, 'Learning laws')",
+        default_factory=dict, validate_default=True)
     reference: Reference = Doc("the Section 4 ellipse")
     reset: Reset = Doc("resetting between trials and condition (10)")
     plant: Plant = Doc("the simulated plant (sim backend only)")
@@ -181,13 +187,41 @@ class ExperimentConfig(Strict):
     safety: SessionSafety = Doc("what a trip and missed deadlines do to the session")
     realtime: Realtime = Doc("real-time hardening of the control loop")
 
+    @field_validator("laws", mode="after")
+    @classmethod
+    def _law_sections(cls, sections: dict) -> dict:
+        """Every registered law's section, validated by its own model (defaults filled in)."""
+        from ..laws import PAPER, REGISTRY
+
+        unknown = sorted(set(sections) - set(REGISTRY) | ({PAPER} & set(sections)))
+        if unknown:
+            raise ValueError(f"laws.{unknown[0]}: no such law section (the sections are "
+                             f"{', '.join(n for n in REGISTRY if n != PAPER)}; the paper's law "
+                             "is set in `learning`)")
+        out = {}
+        for name, law in REGISTRY.items():
+            if name == PAPER:
+                continue
+            data = {**law.defaults, **(sections.get(name) or {})}
+            try:
+                out[name] = law.config_model.model_validate(data).model_dump()
+            except ValidationError as err:
+                raise ValueError(format_validation_error(err, law.config_model, f"laws.{name}")
+                                 .replace("\n  ", f"\n  laws.{name}.")) from None
+        return out
+
     @model_validator(mode="after")
     def _grid(self) -> "ExperimentConfig":
         dt = 1.0 / self.rate_hz
         for key, value in (("trial_duration_s", self.trial_duration_s),):
             if abs(value / dt - round(value / dt)) > 1e-6:
                 raise ValueError(f"{key} = {value} is not a whole number of periods 1/rate_hz")
+        from ..laws import REGISTRY
+
         for i, s in enumerate(self.sets):
+            if s.law not in REGISTRY:
+                raise ValueError(f"sets.{i}.law = {s.law!r}: no such law (one of "
+                                 f"{', '.join(REGISTRY)})")
             for key in ("tau_b_s", "tau_f_s"):
                 v = getattr(s, key)
                 if abs(v / dt - round(v / dt)) > 1e-6:
