@@ -87,6 +87,10 @@ def _add_sweep(sub) -> None:
                     help="run the points as Ray tasks: a cluster address, 'auto' (the cluster of "
                     "this node) or 'local' (start Ray here with --jobs CPUs); needs "
                     "pip install 'ailc-hw[cluster]'")
+    sw.add_argument("--no-log", action="store_true", dest="no_log",
+                    help="run the points without their MCAP trial logs (the sweep's report needs "
+                    "only each point's summary.json; a log writer takes about a core of its own "
+                    "on an unpaced run)")
     sw.add_argument("--quiet", action="store_true", help="no progress bar")
 
 

@@ -50,10 +50,11 @@ def main() -> None:
     ap.add_argument("--points", type=int, default=None, help="only the first N grid values of each "
                     "axis (keeps the grid's shape, fewer points)")
     ap.add_argument("--no-ray", action="store_true")
+    ap.add_argument("--no-log", action="store_true", help="the points without their MCAP logs")
     a = ap.parse_args()
     jobs = default_jobs()
     base = ["sweep", a.study, "--quiet", "--set", f"iterations={a.iterations}",
-            "--set", f"trial_duration_s={a.duration}"]
+            "--set", f"trial_duration_s={a.duration}"] + (["--no-log"] if a.no_log else [])
     if a.points:
         from ailc_hw.sweep.grid import _find_spec
         from ailc_hw.config.base import read_yaml
@@ -77,7 +78,8 @@ def main() -> None:
     first = next(iter(sums.values()))
     same = all(s == first for s in sums.values())
     print(f"machine: {platform.machine()}, {os.cpu_count()} CPUs, Python {platform.python_version()}")
-    print(f"study {a.study}: {len(first)} points of {a.iterations} trials x {a.duration:g} s")
+    print(f"study {a.study}: {len(first)} points of {a.iterations} trials x {a.duration:g} s, "
+          f"MCAP logs {'off' if a.no_log else 'on'}")
     serial = walls["one process"]
     for name, wall in walls.items():
         print(f"  {name:<24} {wall:8.1f} s   {serial / wall:5.2f}x one process")

@@ -25,6 +25,13 @@ learning:
   rho_w: 0.2
   smoother_window_s: 0.2
 
+# The baselines, selected per set with `law:` (or `ailc-hw sweep --laws`); not used by the paper's
+# sets above. Gains tuned on the nominal plant, 20 trials of 20 s, lowest e_sum at k = 19 without a
+# trip (configs/studies/tune-ptype.yaml, tune-dtype.yaml; README "Learning laws and baselines").
+laws:
+  ptype: {gain: 0.5, lead_samples: 60, q_cutoff_hz: 5.0, q_order: 2}   # V/motor-rad, 60 ms lead
+  dtype: {gain: 3.0, lead_samples: 30, q_cutoff_hz: 5.0, q_order: 2}   # V s/motor-rad, 30 ms lead
+
 reference:
   # The paper's ellipse x = X0 (1 - cos 2 pi 0.1 t), y = Y0 sin 2 pi 0.1 t, z = Z0 in a task frame it
   # does not name. Here the task frame is the mounting-plate frame moved to the start point; Z0 = 70 mm

@@ -83,7 +83,8 @@ class PTypeILC(_ArimotoILC):
     title = "P-type ILC on the feed-forward torque, u_{k+1} = Q[u_k + L qbar_k(t + delta)]"
     cite = "Arimoto, Kawamura & Miyazaki 1984; Bristow, Tharayil & Alleyne, IEEE CSM 2006"
     signal_label = "P"
-    defaults = {"gain": 0.5, "lead_samples": 20, "q_cutoff_hz": 5.0, "q_order": 2}
+    # tuned on the nominal plant by configs/studies/tune-ptype.yaml (the README says how)
+    defaults = {"gain": 0.5, "lead_samples": 60, "q_cutoff_hz": 5.0, "q_order": 2}
 
     def error_signal(self, trial: FinishedTrial) -> np.ndarray:
         return trial.qbar
@@ -97,7 +98,8 @@ class DTypeILC(_ArimotoILC):
     title = "D-type ILC on the feed-forward torque, u_{k+1} = Q[u_k + L qbar'_k(t + delta)]"
     cite = "Arimoto, Kawamura & Miyazaki, J. Robotic Systems 1984; Bristow et al., IEEE CSM 2006"
     signal_label = "D"
-    defaults = {"gain": 0.05, "lead_samples": 20, "q_cutoff_hz": 5.0, "q_order": 2}
+    # tuned on the nominal plant by configs/studies/tune-dtype.yaml
+    defaults = {"gain": 3.0, "lead_samples": 30, "q_cutoff_hz": 5.0, "q_order": 2}
 
     def error_signal(self, trial: FinishedTrial) -> np.ndarray:
         return trial.w

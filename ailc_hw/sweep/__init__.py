@@ -49,11 +49,13 @@ def cmd_sweep(args, out) -> int:
               f"{' x '.join(f'{k}[{len(v)}]' for k, v in spec.grid.items()) or 'no grid'}; "
               f"{spec.seeds} seed(s)), {len(pts) - len(todo)} done, {len(todo)} to run on {where}")
     best = {"e": None, "label": "-"}
-    failed = []
+    failed, trips = [], []
 
     def take(result: dict) -> None:
         e = result["e_sum_last"]
-        if result["ended"] != "completed":
+        if result["tripped"]:
+            trips.append(result)
+        elif result["ended"] != "completed":
             failed.append(result)
         elif e is not None and (best["e"] is None or e < best["e"]):
             best.update(e=e, label=result["label"])
@@ -72,12 +74,15 @@ def cmd_sweep(args, out) -> int:
         task = bar.add_task("best: -", total=len(pts), completed=len(pts) - len(todo))
         try:
             if args.ray:
-                run_ray(sweep_dir, spec, todo, args.ray, jobs, take)
+                run_ray(sweep_dir, spec, todo, args.ray, jobs, take, log=not args.no_log)
             else:
-                run_local(sweep_dir, spec, todo, jobs, take)
+                run_local(sweep_dir, spec, todo, jobs, take, log=not args.no_log)
         except KeyboardInterrupt:
             out.print(f"sweep stopped; continue it with: ailc-hw sweep --resume {sweep_dir}")
             return 130
+    if trips:
+        out.print(f"{len(trips)} point(s) tripped (a result; see the report): "
+                  + ", ".join(r["label"] for r in trips[:8]) + (" ..." if len(trips) > 8 else ""))
     for r in failed:
         out.print(f"[red]point {r['label']} ({r['id']}) ended: {r['ended']}[/] "
                   f"(log: {sweep_dir / 'logs' / (r['id'] + '.txt')})")

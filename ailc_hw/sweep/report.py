@@ -74,10 +74,11 @@ def table_rows(groups: dict, fraction: float) -> list[dict]:
     for g in groups.values():
         m = g["mean"]
         frozen = sorted({f for f in g["frozen"] if f is not None})
-        rows.append({"law": g["law"], **{k: g["params"].get(k) for k in g["params"]},
-                     "params": g["params"], "seeds": len(g["curves"]),
-                     "e1": _at_k(m, 1), "e5": _at_k(m, 5), "elast": _at_k(m, -1),
-                     "k_last": len(m) - 1, "reach": reach(m, fraction),
+        done = [k for k, e in enumerate(m) if e is not None]  # a tripped trial has no e_sum
+        rows.append({"law": g["law"], "params": g["params"], "seeds": len(g["curves"]),
+                     "e1": _at_k(m, 1), "e5": _at_k(m, 5),
+                     "elast": m[done[-1]] if done else None, "k_last": done[-1] if done else "-",
+                     "reach": reach(m, fraction),
                      "frozen": ",".join(map(str, frozen)) or "-", "trips": g["trips"],
                      "completed": all(e == "completed" for e in g["ended"])})
     return rows
@@ -92,7 +93,7 @@ def markdown_table(rows: list[dict], keys: list[str], fraction: float) -> str:
             f"k to {fraction:g} e_sum(0)", "froze at k", "trips"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
-        cells = [r["law"], *[_fmt(r["params"].get(k, "n/a" if k in WINDOW_KEYS else None))
+        cells = [r["law"], *[str(r["params"].get(k, "n/a" if k in WINDOW_KEYS else "-"))
                              for k in keys], str(r["seeds"]), _fmt(r["e1"]), _fmt(r["e5"]),
                  f"{_fmt(r['elast'])} ({r['k_last']})", _fmt(r["reach"]), r["frozen"],
                  str(r["trips"]) + ("" if r["completed"] else " (not completed)")]

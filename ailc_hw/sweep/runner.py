@@ -7,7 +7,7 @@ point is reported, and the next sweep run resumes it) is the unit Ray schedules;
 a trial scheduler and an experiment state of its own that duplicate the run directories. On a
 cluster SWEEP_DIR must be storage every node sees (each task checks), and ailc-hw installed on each.
 
-Resumable: a point whose summary.json says completed is never rerun; one that was stopped half way
+Resumable: a point whose summary.json says completed, or tripped, is never rerun; one that was stopped half way
 goes on with `ailc-hw run --resume` (its finished trials kept); one stopped before its definition
 was written starts over.
 """
@@ -34,14 +34,21 @@ def _summary(point_dir: Path) -> dict | None:
         return None
 
 
+def tripped(summary: dict) -> bool:
+    return "code" in (summary.get("end_cause") or {})  # a Trip record (ailc_hw.safety.Trip)
+
+
 def point_done(point_dir: Path) -> bool:
+    """Completed, or ended by a trip: a result either way (a deterministic rerun trips again).
+    Anything else (a signal, a kill, an exception) is resumed."""
     s = _summary(point_dir)
-    return s is not None and s.get("ended") == "completed"
+    return s is not None and (s.get("ended") == "completed" or tripped(s))
 
 
-def run_point(sweep_dir: str, spec_data: dict, point_data: dict) -> dict:
+def run_point(sweep_dir: str, spec_data: dict, point_data: dict, log: bool = True) -> dict:
     """One point, in whatever process runs it (a pool worker or a Ray task): the run's exit code
-    and its final e_sum. The console output goes to SWEEP_DIR/logs/<id>.txt."""
+    and its final e_sum. The console output goes to SWEEP_DIR/logs/<id>.txt; log = False runs it
+    without its MCAP trial logs (summary.json is all the sweep's report reads)."""
     from ..cli import main
 
     sweep = Path(sweep_dir)
@@ -60,6 +67,8 @@ def run_point(sweep_dir: str, spec_data: dict, point_data: dict) -> dict:
     else:
         shutil.rmtree(out, ignore_errors=True)  # nothing of value: no definition was written
         argv = run_arguments(spec, point, out)
+    if not log:
+        argv.append("--no-log")
     logs = sweep / "logs"
     logs.mkdir(exist_ok=True)
     # main() installs its own start-up handlers; the worker's (Ray's) come back afterwards
@@ -78,7 +87,8 @@ def _result(point: Point, out: Path, code: int, ran: bool) -> dict:
     s = _summary(out) or {}
     its = [r for r in (s.get("sets") or [{}])[0].get("iterations", []) if "e_sum" in r]
     return {"id": point.id, "label": point.label(), "code": code, "ran": ran,
-            "ended": s.get("ended", "not run"), "e_sum_last": its[-1]["e_sum"] if its else None}
+            "ended": s.get("ended", "not run"), "tripped": tripped(s),
+            "e_sum_last": its[-1]["e_sum"] if its and not tripped(s) else None}
 
 
 def write_sweep_file(sweep_dir: Path, spec: SweepSpec, pts: list[Point]) -> None:
@@ -113,10 +123,11 @@ def default_jobs() -> int:
     return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
 
 
-def run_local(sweep_dir: Path, spec: SweepSpec, todo: list[Point], jobs: int, on_result) -> None:
+def run_local(sweep_dir: Path, spec: SweepSpec, todo: list[Point], jobs: int, on_result,
+              log: bool = True) -> None:
     """The points on a pool of `jobs` fresh interpreters (spawn: no numba state or threads of the
     parent are inherited); jobs = 1 runs them one after another in this process."""
-    args = [(str(sweep_dir), spec.model_dump(mode="json"), p.as_dict()) for p in todo]
+    args = [(str(sweep_dir), spec.model_dump(mode="json"), p.as_dict(), log) for p in todo]
     if jobs <= 1:
         for a in args:
             on_result(run_point(*a))
@@ -136,7 +147,7 @@ def run_local(sweep_dir: Path, spec: SweepSpec, todo: list[Point], jobs: int, on
 
 
 def run_ray(sweep_dir: Path, spec: SweepSpec, todo: list[Point], address: str, jobs: int,
-            on_result) -> None:
+            on_result, log: bool = True) -> None:
     """The points as Ray tasks: on the cluster at `address` ('auto': the one this node belongs
     to), or on a Ray instance started here ('local', with `jobs` CPUs)."""
     try:
@@ -152,7 +163,7 @@ def run_ray(sweep_dir: Path, spec: SweepSpec, todo: list[Point], address: str, j
     try:
         task = ray.remote(num_cpus=1, max_retries=0)(run_point)
         pending = [task.remote(str(Path(sweep_dir).resolve()), spec.model_dump(mode="json"),
-                               p.as_dict()) for p in todo]
+                               p.as_dict(), log) for p in todo]
         try:
             while pending:
                 done, pending = ray.wait(pending, num_returns=1)

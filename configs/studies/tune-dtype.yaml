@@ -4,7 +4,7 @@
 config: paper
 laws: [dtype]
 grid:
-  laws.dtype.gain: [0.05, 0.1, 0.3, 1.0]
+  laws.dtype.gain: [0.3, 1.0, 3.0, 10.0]      # below 0.3 it barely learns in 20 trials
   laws.dtype.lead_samples: [0, 10, 30]
   laws.dtype.q_cutoff_hz: [2.0, 5.0, 10.0]
 report:

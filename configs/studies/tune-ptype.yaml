@@ -5,8 +5,8 @@
 config: paper
 laws: [ptype]
 grid:
-  laws.ptype.gain: [0.25, 0.5, 1.0, 2.0]      # V per motor-rad of qbar (kp = 0.5)
-  laws.ptype.lead_samples: [0, 10, 30]
+  laws.ptype.gain: [0.25, 0.5, 1.0]           # V per motor-rad of qbar (kp = 0.5); 2.0 tripped
+  laws.ptype.lead_samples: [0, 10, 30, 60, 100]
   laws.ptype.q_cutoff_hz: [2.0, 5.0, 10.0]
 report:
   heatmap: [laws.ptype.gain, laws.ptype.lead_samples]
