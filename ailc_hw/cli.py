@@ -178,7 +178,7 @@ def cmd_run(args, out) -> int:
         out.print("not confirmed: nothing was enabled")
         return 5
     live = LiveReport(out, quiet=args.quiet, trials_per_set=exp.iterations)
-    telemetry = None
+    telemetry = web = None
     try:  # from the writer's spawn on, every way out stops it and releases the backend
         if not args.no_log or args.dashboard or args.rrd:
             from .telemetry.process import Telemetry
@@ -192,6 +192,12 @@ def cmd_run(args, out) -> int:
             telemetry = Telemetry(out_dir, ref.q.shape[0], robot.n, dash)
             if telemetry.dashboard_uri:
                 out.print(f"dashboard: rerun {telemetry.dashboard_uri}")
+            if args.dashboard == "web":
+                from .telemetry.web_viewer import WebViewer
+
+                web = WebViewer(telemetry.dashboard_uri, args.web_port, out_dir / "web-viewer.log")
+                web.wait_ready()
+                out.print(f"dashboard: open {web.url} in a browser")
         from .clock import HOST_CLOCK
 
         session = Session(exp, robot, backend, ref, units, theta_star, out_dir, pacing=pacing,
@@ -210,6 +216,8 @@ def cmd_run(args, out) -> int:
         live.close()
         if telemetry is not None and not telemetry.stopped:
             telemetry.stop()
+        if web is not None:
+            web.stop()
         backend.release()
     for s in summary["sets"]:
         print_set_table(out, s)

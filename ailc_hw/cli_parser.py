@@ -134,10 +134,13 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--continue-without-log", action="store_true", dest="log_optional",
                      help="if the log writer dies (disk full, killed), go on without logs; by "
                      "default the session stops cleanly, the cause recorded")
-    run.add_argument("--dashboard", action="store_true",
-                     help="stream to Rerun through a gRPC server on 127.0.0.1 (attach a viewer with "
-                     "`rerun rerun+http://127.0.0.1:PORT/proxy`)")
+    run.add_argument("--dashboard", nargs="?", const="grpc", default=None, choices=["grpc", "web"],
+                     help="stream to Rerun through a gRPC server on 127.0.0.1: attach a viewer "
+                     "with `rerun rerun+http://127.0.0.1:PORT/proxy`; `--dashboard web` also serves "
+                     "Rerun's web viewer on 127.0.0.1 (--web-port) and prints the URL to open")
     run.add_argument("--dashboard-port", type=_port, default=9876, help="port of that server")
+    run.add_argument("--web-port", type=_port, default=9090,
+                     help="with --dashboard web: port of the web viewer's page (default 9090)")
     run.add_argument("--rrd", type=Path, default=None, help="also record the dashboard to this .rrd")
     run.add_argument("--dry-run", action="store_true", dest="dry_run",
                      help="read-only: read encoders, compute, supervise; never enable or write torque")

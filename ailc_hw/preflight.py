@@ -19,13 +19,16 @@ def check_outputs(args) -> None:
         parent = Path(args.rrd).expanduser().resolve().parent
         if not parent.is_dir() or not os.access(parent, os.W_OK):
             raise ConfigError(f"--rrd {args.rrd}: {parent} is not a writable directory")
-    if args.dashboard:
+    ports = [("--dashboard-port", args.dashboard_port)] if args.dashboard else []
+    if args.dashboard == "web":
+        ports.append(("--web-port", args.web_port))
+    for flag, port in ports:
         with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
             try:
-                s.bind(("127.0.0.1", args.dashboard_port))
+                s.bind(("127.0.0.1", port))
             except OSError as exc:
-                raise ConfigError(f"--dashboard-port {args.dashboard_port}: 127.0.0.1 port not "
-                                  f"free ({exc.strerror}); choose another port") from None
+                raise ConfigError(f"{flag} {port}: 127.0.0.1 port not free ({exc.strerror}); "
+                                  "choose another port") from None
 
 
 def record_bytes(exp, n: int) -> int:

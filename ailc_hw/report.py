@@ -99,20 +99,20 @@ class LiveReport:
 
 
 def print_set_table(console, s: dict) -> None:
-    t = Table(title=f"set {s['name']} (tau_b = {s['tau_b']:g} s, tau_f = {s['tau_f']:g} s)"
-              + (f", frozen by (9) from k = {s['frozen_at']}" if s["frozen_at"] is not None else ""))
-    for col in ("k", "e_sum [rad]", "sup |w|", "law", "max theta", "misses", "clamps",
-                "cycle p50 [us]"):
+    law = s.get("law", "paper")
+    ff = any("u_ff_max" in r for r in s["iterations"])  # a feed-forward law: its signal's size
+    t = Table(title=f"set {s['name']} ({law}; tau_b = {s['tau_b']:g} s, tau_f = {s['tau_f']:g} s)"
+              + (f", frozen {'by (9) ' if law == 'paper' else ''}from k = {s['frozen_at']}"
+                 if s["frozen_at"] is not None else ""))
+    for col in ("k", "e_sum [rad]", "sup |w|", "law", "max |u_ff|" if ff else "max theta",
+                "misses", "clamps", "cycle p50 [us]"):
         t.add_column(col, justify="right")
     for r in s["iterations"]:
-        if "tripped" in r:
-            t.add_row(str(r["k"]), "tripped", r["tripped"]["reason"], r["law"],
-                      f"{r['theta_max']:.4g}", str(r["deadline_misses"]), str(r["torque_clamps"]),
-                      f"{r.get('cycle_us_p50', float('nan')):.1f}")
-            continue
-        t.add_row(str(r["k"]), f"{r['e_sum']:.5f}", f"{r['sup_w']:.4f}", r["law"],
-                  f"{r['theta_max']:.4g}", str(r["deadline_misses"]), str(r["torque_clamps"]),
-                  f"{r.get('cycle_us_p50', float('nan')):.1f}")
+        tripped = "tripped" in r
+        t.add_row(str(r["k"]), "tripped" if tripped else f"{r['e_sum']:.5f}",
+                  r["tripped"]["reason"] if tripped else f"{r['sup_w']:.4f}", r["law"],
+                  f"{r['u_ff_max' if ff else 'theta_max']:.4g}", str(r["deadline_misses"]),
+                  str(r["torque_clamps"]), f"{r.get('cycle_us_p50', float('nan')):.1f}")
     console.print(t)
 
 

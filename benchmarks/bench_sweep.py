@@ -66,6 +66,9 @@ def main() -> None:
     if not a.no_ray:
         ways.append((f"ray local ({jobs} CPUs)", ["--ray", "local", "--jobs", str(jobs)]))
     root = Path(tempfile.mkdtemp(prefix="bench-sweep-"))
+    with contextlib.redirect_stdout(io.StringIO()):  # a warm numba cache for every way alike
+        cli(["run", "--quiet", "--no-log", "--iterations", "1", "--duration", "1",
+             "--out", str(root / "warm-up")])
     walls, sums = {}, {}
     for name, extra in ways:
         out = root / name.split()[0]

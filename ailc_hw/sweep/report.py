@@ -175,12 +175,11 @@ def plot_gain_maps(maps: list[dict], spec: SweepSpec, axes: list[str], k: int, p
                    plt) -> None:
     x_key, y_key = axes
     fig, subs = plt.subplots(1, len(maps), figsize=(3.6 * len(maps) + 1.2, 3.6), squeeze=False)
-    finite = np.concatenate([m["ratio"][np.isfinite(m["ratio"])] for m in maps] or [[1.0]])
-    span = max(abs(math.log(max(finite.max(), 1e-9))), abs(math.log(max(finite.min(), 1e-9))),
-               0.05) if finite.size else 1.0
-    from matplotlib.colors import LogNorm
+    finite = np.concatenate([m["ratio"][np.isfinite(m["ratio"])] for m in maps] + [np.ones(1)])
+    from matplotlib.colors import TwoSlopeNorm
 
-    norm = LogNorm(vmin=math.exp(-span), vmax=math.exp(span))
+    span = max(float(np.abs(finite - 1.0).max()), 0.01)
+    norm = TwoSlopeNorm(vcenter=1.0, vmin=1.0 - span, vmax=1.0 + span)  # 1 = no gain, white
     image = None
     for ax, m in zip(subs[0], maps):
         image = ax.imshow(m["ratio"], origin="lower", cmap="RdBu_r", norm=norm, aspect="auto")

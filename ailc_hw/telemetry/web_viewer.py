@@ -1,0 +1,66 @@
+"""`--dashboard web`: Rerun's web viewer, served by the rerun-sdk's own `rerun` CLI on 127.0.0.1
+and attached to the run's live gRPC stream; the user opens the printed URL in a browser.
+
+Why the CLI and not `rr.serve_web_viewer()`: in rerun-sdk 0.2x-0.46 the SDK call binds the HTTP
+server to 0.0.0.0 (all interfaces) with no way to choose (rerun-io/rerun#5882); the CLI takes
+`--bind`. Given a gRPC URI, `rerun --serve-web` hosts only the viewer's files (no server of its own):
+the page's viewer connects to the run's gRPC server itself. Everything stays on loopback and needs no
+internet (the viewer's wasm ships inside rerun-sdk).
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+import urllib.error
+import urllib.request
+from pathlib import Path
+from urllib.parse import quote
+
+
+class WebViewer:
+    def __init__(self, grpc_uri: str, port: int, log_path: Path | None = None):
+        self.grpc_uri, self.port = grpc_uri, port
+        self._log = open(log_path, "ab") if log_path else subprocess.DEVNULL
+        # its own session: the CLI runs the viewer binary as a child, and both go together
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "rerun", "--serve-web", "--bind", "127.0.0.1",
+             "--web-viewer-port", str(port), grpc_uri],
+            stdin=subprocess.DEVNULL, stdout=self._log, stderr=self._log, start_new_session=True)
+
+    @property
+    def url(self) -> str:
+        return f"http://127.0.0.1:{self.port}/?url={quote(self.grpc_uri, safe='')}"
+
+    def wait_ready(self, timeout_s: float = 20.0) -> None:
+        """Until the viewer's page is served; raises OSError naming why not."""
+        deadline = time.monotonic() + timeout_s
+        while time.monotonic() < deadline:
+            if self.proc.poll() is not None:
+                raise OSError(f"the Rerun web viewer exited (code {self.proc.returncode})")
+            try:
+                with urllib.request.urlopen(f"http://127.0.0.1:{self.port}/", timeout=1) as r:
+                    if r.status == 200:
+                        return
+            except (urllib.error.URLError, OSError):
+                time.sleep(0.1)
+        raise OSError(f"the Rerun web viewer did not serve 127.0.0.1:{self.port} within "
+                      f"{timeout_s:g} s")
+
+    def stop(self) -> None:
+        if self.proc.poll() is None:
+            for sig, wait in ((signal.SIGTERM, 5.0), (signal.SIGKILL, 5.0)):
+                try:
+                    os.killpg(self.proc.pid, sig)
+                except ProcessLookupError:
+                    break
+                try:
+                    self.proc.wait(wait)
+                    break
+                except subprocess.TimeoutExpired:
+                    continue
+        if self._log is not subprocess.DEVNULL:
+            self._log.close()
