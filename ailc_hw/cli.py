@@ -191,13 +191,13 @@ def cmd_run(args, out) -> int:
                         "port": args.dashboard_port, "reference_xyz": ref.x[::20].tolist()}
             telemetry = Telemetry(out_dir, ref.q.shape[0], robot.n, dash)
             if telemetry.dashboard_uri:
-                out.print(f"dashboard: rerun {telemetry.dashboard_uri}")
+                out.print(f"dashboard: rerun {telemetry.dashboard_uri}", soft_wrap=True)
             if args.dashboard == "web":
                 from .telemetry.web_viewer import WebViewer
 
                 web = WebViewer(telemetry.dashboard_uri, args.web_port, out_dir / "web-viewer.log")
                 web.wait_ready()
-                out.print(f"dashboard: open {web.url} in a browser")
+                out.print(f"dashboard: open {web.url} in a browser", soft_wrap=True)
         from .clock import HOST_CLOCK
 
         session = Session(exp, robot, backend, ref, units, theta_star, out_dir, pacing=pacing,
