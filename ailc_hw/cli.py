@@ -93,7 +93,14 @@ def cmd_replay(args, out) -> int:
         return 1
     print_replay(out, trials)
     if args.command == "report":
-        md = write_report(trials, args.out or args.path / "report")
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        from .replay import prefetch_joint_states
+
+        with ProcessPoolExecutor(2, mp_context=mp.get_context("spawn")) as pool:
+            prefetch_joint_states(trials, pool)
+            md = write_report(trials, args.out or args.path / "report")
         out.print(f"report: {md}")
     elif args.rrd or args.dashboard:
         uri = relog_to_rerun(trials, str(args.rrd) if args.rrd else None, args.dashboard,

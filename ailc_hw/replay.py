@@ -50,11 +50,33 @@ def load_run(path: Path, per_trial_only: bool = False) -> list[dict]:
     return trials
 
 
+def _read_joint_states(path: str) -> dict:
+    return read_trial(path, (TOPIC_JOINTS,))["joint_states"]
+
+
 def joint_states(trial: dict) -> dict:
-    """The trial's per-cycle joint states, read now if load_run skipped them."""
-    if trial["joint_states"]["count"] == 0 and trial["samples"]:
-        trial["joint_states"] = read_trial(trial["path"], (TOPIC_JOINTS,))["joint_states"]
+    """The trial's per-cycle joint states, read now if load_run skipped them (or collected from
+    the reader prefetch_joint_states started)."""
+    pending = trial.pop("_joint_states_future", None)
+    if pending is not None:
+        trial["joint_states"] = pending.result()
+    elif trial["joint_states"]["count"] == 0 and trial["samples"]:
+        trial["joint_states"] = _read_joint_states(trial["path"])
     return trial["joint_states"]
+
+
+def prefetch_joint_states(trials: list[dict], pool) -> None:
+    """Start reading the cycles of the trials the report draws (the first and the last of each
+    set) on `pool`, while this process imports matplotlib and draws: the Python mcap reader
+    walking ~20 000 records a trial is most of the report's time."""
+    sets: dict[str, list[dict]] = {}
+    for t in trials:
+        sets.setdefault(t["set"], []).append(t)
+    for s in sets.values():
+        s.sort(key=lambda t: t["k"])
+        for t in {id(s[0]): s[0], id(s[-1]): s[-1]}.values():
+            if t["joint_states"]["count"] == 0 and t["samples"]:
+                t["_joint_states_future"] = pool.submit(_read_joint_states, t["path"])
 
 
 def print_replay(console, trials: list[dict]) -> None:

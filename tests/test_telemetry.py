@@ -343,3 +343,33 @@ def test_binary_logs_rebuild_qbar_and_theta(logged_run):
     assert np.allclose(js["qbar"], (js["q_d"] - js["q"]) * gear)
     theta = np.asarray(t["learning"][0]["theta"])
     assert np.array_equal(js["theta"], theta[js["slot"]])
+
+
+def test_the_end_of_trial_messages_fill_the_last_chunk_alone(logged_run):
+    """Issue 13: the summary read (TRIAL_TOPICS, by time) decompresses only the last chunk: it
+    starts after the cycles' last chunk ends and holds no /joint_states."""
+    from mcap.reader import make_reader
+
+    from ailc_hw.telemetry.mcap_log import TOPIC_JOINTS, TRIAL_TOPICS
+
+    out, _ = logged_run
+    path = out / "tau_f_0.5" / "trial_01.mcap"
+    with open(path, "rb") as f:
+        chunks = sorted(make_reader(f).get_summary().chunk_indexes,
+                        key=lambda c: c.message_start_time)
+    assert chunks[-1].message_start_time > chunks[-2].message_end_time
+    with open(path, "rb") as f:
+        tail = [ch.topic for _, ch, _ in make_reader(f).iter_messages(
+            starting_at=chunks[-1].message_start_time)]
+    assert TOPIC_JOINTS not in tail and set(tail) <= set(TRIAL_TOPICS)
+    assert "/trial/summary" in tail and "/learning" in tail
+
+
+def test_the_report_draws_the_same_figures_with_its_reads_in_parallel(logged_run, tmp_path):
+    """The CLI's report prefetches the cycles of the trials it draws on two processes; every
+    figure and table is byte for byte the serial report's."""
+    out, _ = logged_run
+    write_report(load_run(out, per_trial_only=True), tmp_path / "serial")
+    assert main(["report", str(out), "--out", str(tmp_path / "parallel")]) == 0
+    for f in sorted((tmp_path / "serial").iterdir()):
+        assert f.read_bytes() == (tmp_path / "parallel" / f.name).read_bytes(), f.name

@@ -141,6 +141,13 @@ class TrialLogWriter:
     def add(self, topic: str, obj: dict) -> None:
         self._add(topic, self._last_time, obj)
 
+    def end_of_trial(self) -> None:
+        """Close the cycles' chunk and time what follows 1 ns after the last cycle: the
+        end-of-trial messages then fill the last chunk alone, and a reader that wants only them
+        (read_trial with TRIAL_TOPICS, by time) decompresses and walks that chunk, not the cycles'."""
+        self.flush()
+        self._last_time += 1
+
     def flush_if_due(self) -> None:
         if time.monotonic() - self._last_flush >= self.flush_period:
             self.flush()

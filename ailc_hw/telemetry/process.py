@@ -101,6 +101,7 @@ def _write_loop(ring_name: str, capacity: int, n_joints: int, commands, results,
                 writer.flush_if_due()
                 if pending_end is not None and int(ring.header[TAIL]) >= end_head:
                     p = pending_end
+                    writer.end_of_trial()  # its messages in a chunk of their own
                     if p.get("learning"):
                         writer.add(TOPIC_LEARNING, p["learning"])
                     for ev in p.get("events", []):
