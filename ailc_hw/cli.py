@@ -263,6 +263,12 @@ def main(argv: list[str] | None = None) -> int:
         argv.insert(0, "run")
     args = build_parser().parse_args(argv)
     out = Console(highlight=False)
+    if args.command in ("run", "calibrate"):
+        # the run's libraries are imported before the handlers below: an interrupt raised inside
+        # an extension module's import is turned into another error by it (numpy's became an
+        # AttributeError, seen), while a signal here still ends the process the default way,
+        # before anything was opened
+        from . import backends, session  # noqa: F401
     # until a session installs its own handlers (and after it restores them), SIGTERM and SIGHUP
     # unwind like Ctrl-C: every finally runs, the log writer is stopped, nothing is left behind
     import signal

@@ -286,7 +286,13 @@ def test_sigterm_at_any_moment_of_start_up_leaves_nothing_behind(tmp_path):
         finally:
             if proc.poll() is None:
                 os.killpg(proc.pid, signal.SIGKILL)
-        assert proc.returncode in (0, 130, 143, -15), (delay, proc.returncode, err)
+        # -2 (died of SIGINT: 130 to a shell) is CPython 3.11's answer when the interrupt that
+        # main() caught was raised inside exec() of a string (scipy's and dataclasses' imports do
+        # that): exec sets the interpreter's "unhandled KeyboardInterrupt" flag anyway, and the
+        # interpreter then exits through SIGINT after main() has returned 130
+        assert proc.returncode in (0, 130, -2, 143, -15), (delay, proc.returncode, err)
+        if proc.returncode == -2:
+            assert "interrupted before a session ran: nothing was enabled" in err, err
         assert "Traceback" not in err, err
         _nothing_left(proc.pid)
         assert _ours() <= before, delay

@@ -13,7 +13,6 @@ convergence condition |1 - L G| < 1 of the lifted system, Sections "Stability" a
 from __future__ import annotations
 
 import numpy as np
-from scipy.signal import butter, sosfiltfilt
 
 from ..config.base import Doc, Strict
 from .base import FinishedTrial, LawContext, LearningLaw
@@ -47,6 +46,8 @@ def q_filter(x: np.ndarray, cutoff_hz: float, order: int, dt: float) -> np.ndarr
     cutoff 0 is Q = 1."""
     if cutoff_hz <= 0:
         return x
+    from scipy.signal import butter, sosfiltfilt  # here: validating a config needs none of it
+
     sos = butter(order, cutoff_hz, fs=1.0 / dt, output="sos")
     return sosfiltfilt(sos, x, axis=0)
 
