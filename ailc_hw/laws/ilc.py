@@ -55,13 +55,12 @@ def q_filter(x: np.ndarray, cutoff_hz: float, order: int, dt: float) -> np.ndarr
 class _ArimotoILC(LearningLaw):
     config_model = ILCConfig
     signal_label = "?"
-
-    def error_signal(self, trial: FinishedTrial) -> np.ndarray:
-        raise NotImplementedError
+    error_field = "qbar"  # the FinishedTrial field the law learns from: qbar, or w = qbar'
 
     def learn(self, trial: FinishedTrial) -> None:
         c = self.cfg
-        bracket = arimoto_update(self.u_ff, self.error_signal(trial), c.gain, c.lead_samples)
+        error = getattr(trial, self.error_field)
+        bracket = arimoto_update(self.u_ff, error, c.gain, c.lead_samples)
         self.u_ff = np.ascontiguousarray(q_filter(bracket, c.q_cutoff_hz, c.q_order, self.ctx.dt))
         self.label = self.signal_label
 
@@ -84,11 +83,9 @@ class PTypeILC(_ArimotoILC):
     title = "P-type ILC on the feed-forward torque, u_{k+1} = Q[u_k + L qbar_k(t + delta)]"
     cite = "Arimoto, Kawamura & Miyazaki 1984; Bristow, Tharayil & Alleyne, IEEE CSM 2006"
     signal_label = "P"
+    error_field = "qbar"
     # tuned on the nominal plant by configs/studies/tune-ptype.yaml (the README says how)
     defaults = {"gain": 0.5, "lead_samples": 60, "q_cutoff_hz": 5.0, "q_order": 2}
-
-    def error_signal(self, trial: FinishedTrial) -> np.ndarray:
-        return trial.qbar
 
 
 class DTypeILC(_ArimotoILC):
@@ -99,11 +96,9 @@ class DTypeILC(_ArimotoILC):
     title = "D-type ILC on the feed-forward torque, u_{k+1} = Q[u_k + L qbar'_k(t + delta)]"
     cite = "Arimoto, Kawamura & Miyazaki, J. Robotic Systems 1984; Bristow et al., IEEE CSM 2006"
     signal_label = "D"
+    error_field = "w"
     # tuned on the nominal plant by configs/studies/tune-dtype.yaml
     defaults = {"gain": 3.0, "lead_samples": 30, "q_cutoff_hz": 5.0, "q_order": 2}
-
-    def error_signal(self, trial: FinishedTrial) -> np.ndarray:
-        return trial.w
 
 
 __all__ = ["ILCConfig", "PTypeILC", "DTypeILC", "LawContext"]

@@ -51,27 +51,29 @@ def cmd_sweep(args, out) -> int:
     best = {"e": None, "label": "-"}
     failed, trips = [], []
 
+    def consider(r: dict) -> str:
+        """Keep the lowest last e_sum; returns the progress bar's description."""
+        e = r["e_sum_last"]
+        if e is not None and (best["e"] is None or e < best["e"]):
+            best.update(e=e, label=r["label"])
+        return "best: -" if best["e"] is None else f"best: {best['label']}  e_sum {best['e']:.5f}"
+
     def take(result: dict) -> None:
-        e = result["e_sum_last"]
         if result["tripped"]:
             trips.append(result)
         elif result["ended"] != "completed":
             failed.append(result)
-        elif e is not None and (best["e"] is None or e < best["e"]):
-            best.update(e=e, label=result["label"])
-        desc = "best: -" if best["e"] is None else f"best: {best['label']}  e_sum {best['e']:.5f}"
-        bar.update(task, advance=1, description=desc)
+        bar.update(task, advance=1, description=consider(result))
 
     to_run = {p.id for p in todo}
+    desc = "best: -"
     for p in pts:  # the running best includes what earlier runs finished
         if p.id not in to_run:
-            r = _result(p, sweep_dir / p.id, 0, ran=False)
-            if r["e_sum_last"] is not None and (best["e"] is None or r["e_sum_last"] < best["e"]):
-                best.update(e=r["e_sum_last"], label=r["label"])
+            desc = consider(_result(p, sweep_dir / p.id, 0, ran=False))
     columns = (TextColumn("{task.description}"), BarColumn(), MofNCompleteColumn(),
                TimeElapsedColumn())
     with Progress(*columns, console=out, disable=args.quiet) as bar:
-        task = bar.add_task("best: -", total=len(pts), completed=len(pts) - len(todo))
+        task = bar.add_task(desc, total=len(pts), completed=len(pts) - len(todo))
         try:
             if args.ray:
                 run_ray(sweep_dir, spec, todo, args.ray, jobs, take, log=not args.no_log)
