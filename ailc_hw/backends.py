@@ -60,7 +60,12 @@ class BuildRequest:
 _CAN = "ailc_hw.drivers.a465_bridge"
 _HIL = "ailc_hw.drivers.quanser_hil"
 REGISTRY: dict[str, Entry] = {e.name: e for e in (
-    Entry("sim", "the analytic A465 simulation (no hardware)", "ailc_hw.sim.factory:build"),
+    Entry("sim", "the analytic A465 simulation (no hardware)", "ailc_hw.sim.factory:build",
+          options=(Option("--sim-stepping", "stepping", "unpaced: blocks (default: the encoder "
+                          "model, the cycle and the plant of each slot compiled together, 200 "
+                          "slots a call; the same results to the bit) or cycles (every cycle "
+                          "through the HAL one call at a time, as a hardware backend runs)",
+                          choices=("blocks", "cycles")),)),
     Entry("can", "the A465 CAN bridge over any python-can interface (--bridge sim: an emulated "
           "bridge on a virtual bus)", f"{_CAN}.factory:build", f"{_CAN}.config:CanConfig", "can", (
               Option("--can-config", "config", "CAN backend file (default: the shipped can.yaml)"),

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import numpy as np
 from numba import njit
-from scipy.signal import savgol_filter
 
 
 def filter_coefficients(rho: float, dt: float) -> tuple[float, float]:
@@ -85,6 +84,8 @@ def dirty_derivative_offline(record: np.ndarray, rho: float, dt: float,
 def smoother_derivative(record: np.ndarray, dt: float, window_s: float) -> np.ndarray:
     """Zero-phase estimate of d/dt record: a Savitzky-Golay derivative (quadratic fit) over
     window_s, symmetric in time, so no lag (allowed off-line by Remark 2)."""
+    from scipy.signal import savgol_filter  # 1.7 s of import: only for a run that smooths
+
     win = max(5, int(round(window_s / dt)) | 1)
     win = min(win, record.shape[0] - (1 - record.shape[0] % 2))
     return savgol_filter(record, win, 2, deriv=1, delta=dt, axis=0, mode="interp")

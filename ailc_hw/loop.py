@@ -214,6 +214,39 @@ def run_cycles(backend, cycle, slots: int, period_s: float, pacing: str, timing:
     return code
 
 
+def run_blocks(backend, cycle_args: tuple, slots: int, timing: TrialTiming, tau: np.ndarray,
+               stop: np.ndarray, block: int = 200) -> int:
+    """Unpaced, on a backend that runs blocks of cycles compiled (``backend.runs_blocks()``: the
+    simulator on its virtual clock): the same cycles as run_cycles with pacing "none", the same
+    records, the same ends (a trip, ``stop`` seen after the cycle that saw it set, a refused
+    write), without the interpreter between read, cycle and write. ``stop`` is looked at by the
+    signal handlers between blocks (200 cycles, ~2 ms of host time). Returns the code."""
+    from .hal import HALError
+    from .safety import TRIP_BACKEND
+
+    arrays = (timing.start_ns, timing.lateness_ns, timing.read_ns, timing.compute_ns,
+              timing.write_ns, timing.ran)
+    timing.failed_io = False
+    first, last, code = 0, 0, 0
+    while first < slots:
+        ended, last, code = backend.run_block(first, min(first + block, slots), stop, cycle_args,
+                                              arrays, tau)
+        if ended == backend.BLOCK_REFUSED:  # the HAL path writes it: the backend faults
+            try:
+                backend.write_torques(tau)
+            except HALError as exc:
+                code = TRIP_BACKEND
+                _end_on_failure(backend.write_torques, tau, timing, exc)
+            break
+        if ended != backend.BLOCK_DONE or stop[0]:
+            break
+        first += block
+    timing.cycles = last + 1
+    timing.misses = 0
+    timing.last_slot = last
+    return int(code)
+
+
 def _end_on_failure(write, tau: np.ndarray, timing: TrialTiming, exc: Exception) -> None:
     """A read or a write failed: zero is written where the backend still takes it (a faulted one
     has zeroed itself), and the reason kept for the trip record."""

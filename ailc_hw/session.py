@@ -27,7 +27,7 @@ from .clock import HOST_CLOCK
 from .config.experiment import ExperimentConfig, TrialSet
 from .estimators import dirty_derivative_offline, smoother_derivative
 from .hal import HALState
-from .loop import DeadlinePolicy, TrialTiming, run_cycles
+from .loop import DeadlinePolicy, TrialTiming, run_blocks, run_cycles
 from .measures import e_sum, reset_condition
 from .persist import atomic_write_json, index_on_disk, save_arrays, save_learned
 from .provenance import git_revision, version
@@ -234,9 +234,13 @@ class Session:
                     self.backend.enable()
                 counters_before = self._backend_counters()
                 wall = time.perf_counter()
-                code = run_cycles(self.backend, ctl.cycle, ctl.slots, self.dt, self.pacing,
-                                  timing, q, tau, exp.realtime.spin_us, self.stop, self.policy,
-                                  ctl.stamp, self.clock)
+                if self.pacing == "none" and getattr(self.backend, "runs_blocks", bool)():
+                    code = run_blocks(self.backend, ctl.compiled_args(q, tau), ctl.slots, timing,
+                                      tau, self.stop)
+                else:
+                    code = run_cycles(self.backend, ctl.cycle, ctl.slots, self.dt, self.pacing,
+                                      timing, q, tau, exp.realtime.spin_us, self.stop,
+                                      self.policy, ctl.stamp, self.clock)
             finally:
                 self.backend.disable()
         wall = time.perf_counter() - wall

@@ -105,6 +105,16 @@ class TrialController:
                              self.stamp)
 
 
+    def compiled_args(self, q: np.ndarray, tau: np.ndarray) -> tuple:
+        """The cycle's arguments after (i, t), q and tau first: what a backend that runs blocks of
+        cycles compiled passes to control_cycle (ailc_hw.sim.lockstep)."""
+        s = self.sup
+        return (q, tau, self.q_d, self.qd_d, self._ps, self._ts, self.filt, self.fa, self.fc,
+                self.rho, self.kp, self.kd, self.sigma, self.theta, self.u_ff, self.q_log,
+                self.qbar_log, self.nu_log, self.tau_log, s.limits, s.state, s.params, s.info,
+                s.last_time, self._rows, self._header, self.stamp)
+
+
 def fill_skipped(record: np.ndarray, ran: np.ndarray) -> np.ndarray:
     """Hold the last sample over slots the loop skipped (overruns), so that off-line estimates see
     a signal on the whole grid. Returns the record itself."""

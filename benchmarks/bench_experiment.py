@@ -1,6 +1,8 @@
 """Issue 3 benchmark: the default `ailc-hw --backend sim` (2 sets x 20 trials x 20 s at 1 kHz =
-800 simulated seconds) through the same loop code that drives hardware, its per-cycle cost split,
-and the learning update time. Run: python benchmarks/bench_experiment.py"""
+800 simulated seconds), in-process and as the README's command, with the simulator's compiled
+blocks (the default unpaced) and with every cycle through the HAL (--sim-stepping cycles, the path
+hardware runs), side by side; the plant integration alone as the floor; the per-cycle cost split;
+the learning update time. Run: python benchmarks/bench_experiment.py"""
 
 from __future__ import annotations
 
@@ -9,6 +11,8 @@ import io
 import json
 import os
 import platform
+import shutil
+import subprocess
 import sys
 import tempfile
 import time
@@ -20,6 +24,58 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 
+def _in_process(cli, d: Path, *extra: str) -> tuple[float, dict]:
+    out = d / ("run" + "".join(extra).replace("-", "_"))
+    with contextlib.redirect_stdout(io.StringIO()):
+        t = time.perf_counter()
+        cli(["run", "--backend", "sim", "--quiet", "--out", str(out), *extra])
+        wall = time.perf_counter() - t
+    return wall, json.loads((out / "summary.json").read_text())
+
+
+def _as_command(d: Path, *extra: str) -> float:
+    """The README's command, imports and the warm cache's load included."""
+    t = time.perf_counter()
+    subprocess.run(["ailc-hw", "--backend", "sim", "--quiet", "--out", str(d / "cmd"), *extra],
+                   check=True, stdout=subprocess.DEVNULL, cwd=d)
+    wall = time.perf_counter() - t
+    shutil.rmtree(d / "cmd")
+    return wall
+
+
+def _plant_only(slots: int) -> float:
+    """The plant integration alone: the default run's 800 000 RK4 steps in one compiled loop."""
+    from numba import njit
+
+    from ailc_hw.config.experiment import load_experiment
+    from ailc_hw.sim import plant as pl
+    from ailc_hw.sim.backend import SimBackend
+
+    @njit
+    def steps(count, P, F, n, S, W, x, tau, ext, dt, substeps):
+        for i in range(count):
+            pl.step(P, F, n, S, W, x, tau, ext, i * dt, dt, substeps)
+
+    exp, robot = load_experiment(ROOT / "configs" / "paper.yaml")
+    sim = SimBackend(robot, exp.plant, 1.0 / exp.rate_hz)
+    sim.set_state(np.zeros(robot.n), np.zeros(robot.n))  # the cost does not depend on the state
+    args = (sim.P, sim.F, robot.n, sim.S, sim.W, sim.x, np.zeros(robot.n), sim._ext, sim.dt,
+            exp.plant.substeps)
+    steps(10, *args)
+    t = time.perf_counter()
+    steps(slots, *args)
+    return time.perf_counter() - t
+
+
+def _split(s: dict) -> tuple[float, list[float], float]:
+    its = [r for st in s["sets"] for r in st["iterations"]]
+    cycles = sum(r["cycles"] for r in its)
+    trial_wall = sum(r["wall_s"] for r in its)
+    med = lambda key: float(np.median([r[key] for r in its]))  # noqa: E731
+    phases = [med("write_us_p50"), med("read_us_p50"), med("compute_us_p50")]
+    return trial_wall, phases, trial_wall / cycles * 1e6
+
+
 def main() -> None:
     from ailc_hw import learning
     from ailc_hw.cli import main as cli
@@ -27,31 +83,39 @@ def main() -> None:
 
     print(f"machine: {platform.machine()}, {os.cpu_count()} cpus, Python {platform.python_version()}")
     with tempfile.TemporaryDirectory() as d:
-        out = Path(d) / "run"
+        d = Path(d)
         with contextlib.redirect_stdout(io.StringIO()):
             cli(["run", "--backend", "sim", "--iterations", "1", "--duration", "1", "--quiet",
-                 "--out", str(Path(d) / "warm")])  # compile / warm the cache outside the measurement
-            t = time.perf_counter()
-            cli(["run", "--backend", "sim", "--quiet", "--out", str(out)])
-            wall = time.perf_counter() - t
-        s = json.loads((out / "summary.json").read_text())
+                 "--out", str(d / "warm")])  # compile / warm the cache outside the measurement
+        runs = {"blocks": _in_process(cli, d), "cycles": _in_process(cli, d, "--sim-stepping",
+                                                                       "cycles")}
+        commands = {"blocks": _as_command(d), "cycles": _as_command(d, "--sim-stepping", "cycles"),
+                    "blocks, --no-log": _as_command(d, "--no-log")}
+    s = runs["blocks"][1]
     its = [r for st in s["sets"] for r in st["iterations"]]
-    simulated = sum(r["cycles"] for r in its) * s["dt"]
-    trial_wall = sum(r["wall_s"] for r in its)
-    cycles = sum(r["cycles"] for r in its)
-    print(f"default run: {simulated:.0f} simulated s in {wall:.2f} s wall "
-          f"({simulated / wall:.1f}x real time; target >= 30x); trials alone {trial_wall:.2f} s "
-          f"({simulated / trial_wall:.1f}x)")
-    med = lambda key: float(np.median([r[key] for r in its]))  # noqa: E731
-    per_cycle = trial_wall / cycles * 1e6
-    read, comp, write = med("read_us_p50"), med("compute_us_p50"), med("write_us_p50")
-    print("per-cycle cost, median over trials of the per-trial p50 [us]:")
-    print(f"  plant step (write: saturation + RK4, 4 forward dynamics)   {write:6.2f}")
-    print(f"  encoder model (read)                                        {read:6.2f}")
-    print(f"  estimator + controller (compute)                            {comp:6.2f}")
-    print(f"  loop overhead (timing, bookkeeping; mean wall - phases)     "
-          f"{per_cycle - read - comp - write:6.2f}")
-    print(f"  mean wall per cycle                                         {per_cycle:6.2f}")
+    slots = sum(r["cycles"] for r in its)
+    simulated = slots * s["dt"]
+    plant = _plant_only(slots)
+    print(f"default run, {simulated:.0f} simulated s ({slots} cycles), logs on; same session:")
+    print("  stepping   in-process wall   trials alone   as a command (imports included)")
+    for name, (wall, summary) in runs.items():
+        trial_wall = _split(summary)[0]
+        print(f"  {name:8s}   {wall:6.2f} s {simulated / wall:5.1f}x   {trial_wall:6.2f} s   "
+              f"{commands[name]:6.2f} s = {simulated / commands[name]:5.1f}x real time")
+    print(f"  blocks, --no-log as a command: {commands['blocks, --no-log']:.2f} s")
+    print(f"plant integration alone (the same {slots} RK4 steps in one compiled loop): "
+          f"{plant:.2f} s; blocks' trials / plant alone = {_split(s)[0] / plant:.2f}, "
+          f"whole command / plant alone = {commands['blocks'] / plant:.2f}")
+    print("per-cycle cost, median over trials of the per-trial p50 [us]:   blocks   cycles")
+    split = {name: _split(summary) for name, (_, summary) in runs.items()}
+    labels = ("plant step (write: saturation + RK4, 4 forward dynamics)",
+              "encoder model (read)", "estimator + controller + supervisor (compute)")
+    for k, label in enumerate(labels):
+        print(f"  {label:58s} {split['blocks'][1][k]:6.2f}   {split['cycles'][1][k]:6.2f}")
+    over = {name: v[2] - sum(v[1]) for name, v in split.items()}
+    print(f"  {'loop overhead (mean wall - phases)':58s} {over['blocks']:6.2f}   "
+          f"{over['cycles']:6.2f}")
+    print(f"  {'mean wall per cycle':58s} {split['blocks'][2]:6.2f}   {split['cycles'][2]:6.2f}")
     # learning between trials: w by (13) with rho_w, then (4) with tau_f = 1 s, on 20 001 samples
     rng = np.random.default_rng(0)
     qbar = np.cumsum(rng.normal(size=(20001, 6)), axis=0) * 1e-4

@@ -9,6 +9,7 @@ from ailc_hw.config.experiment import Plant
 from ailc_hw.hal import Backend, HALError, HALState, HALTimeout
 from ailc_hw.robot import Robot
 
+from . import lockstep
 from . import plant as pl
 from .faults import FaultSchedule
 
@@ -33,9 +34,11 @@ class SimBackend(Backend):
     can_place = True
 
     def __init__(self, robot: Robot, plant: Plant, dt: float, clock: str = "virtual",
-                 host_clock=HOST_CLOCK):
+                 host_clock=HOST_CLOCK, stepping: str = "blocks"):
         if clock not in ("virtual", "wall", "hardware"):
             raise ValueError(f"clock must be virtual, wall or hardware, not {clock!r}")
+        if stepping not in ("blocks", "cycles"):
+            raise ValueError(f"stepping must be blocks or cycles, not {stepping!r}")
         super().__init__(robot.n)
         self.robot = robot
         self.cfg = plant
@@ -75,7 +78,10 @@ class SimBackend(Backend):
         self._quantise = bool(plant.encoder_quantisation)
         self._ext = np.zeros(n)
         self._now_ns = host_clock.now_ns
+        self._host_clock = host_clock
         self.faults = FaultSchedule(plant.faults, host_clock)
+        self.stepping = stepping
+        self._counters = np.zeros(3, np.int64)  # periods, clamps, cycle: for run_block
 
     # --- simulation-only controls ---------------------------------------------------------------
     def set_state(self, q, qd) -> None:
@@ -100,6 +106,41 @@ class SimBackend(Backend):
         pl.step(self.P, self.F, self.n_joints, self.S, W, x, np.zeros(self.n_joints), self._ext,
                 self.t, self.dt, self.cfg.substeps)
         pl.measure(x, self.n_joints, self._cpr, self._dir, True, self._noise, 0, q, c)
+
+    # --- unpaced blocks (ailc_hw.loop.run_blocks) ---------------------------------------------------
+    BLOCK_DONE, BLOCK_REFUSED = lockstep.BLOCK_DONE, lockstep.BLOCK_REFUSED
+
+    def runs_blocks(self) -> bool:
+        """Whether the next trial's cycles may run as compiled blocks: the virtual clock, no
+        injected faults (they act from Python), the host's clock, enabled, and asked for."""
+        return (self.stepping == "blocks" and lockstep.AVAILABLE and not self._wall
+                and not self.faults.faults and self._host_clock is HOST_CLOCK
+                and self.state is HALState.ENABLED)
+
+    def run_block(self, first: int, end: int, stop, cycle_args: tuple, timing_arrays: tuple,
+                  tau: np.ndarray) -> tuple[int, int, int]:
+        """Slots first..end-1 through lockstep.run_block, then this object's counters as the HAL
+        path leaves them. Compiled code checks no bounds: the slots are checked here against every
+        per-slot array (a wrong range would write past them)."""
+        rows = min(min(a.shape[0] for a in timing_arrays), cycle_args[2].shape[0])
+        if not 0 <= first <= end <= rows:
+            raise ValueError(f"slots {first}..{end - 1} outside the trial's {rows} slots")
+        c = self._counters
+        c[:] = (self.periods, 0, self.cycle)
+        sim = (self.P, self.F, self.S, self.W, self.x, self._ext, self._noise, self._cpr,
+               self._dir, self.counts, self._quantise, self.dt, self.cfg.substeps, c)
+        ended, last, code = lockstep.run_block(first, end, stop, sim, cycle_args, timing_arrays)
+        written = int(c[2]) - self.cycle
+        self.periods = int(c[0])
+        self.t = self.periods * self.dt
+        self.clamp_count += int(c[1])
+        self.cycle = int(c[2])
+        self.commands_received += written
+        self.commands_since_enable += written
+        if written:
+            self.last_received[:] = tau
+            self.last_command[:] = tau
+        return int(ended), int(last), int(code)
 
     @property
     def q_true(self) -> np.ndarray:

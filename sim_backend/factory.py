@@ -11,4 +11,5 @@ _CLOCK = {None: "virtual", "none": "virtual", "realtime": "wall", "hardware": "h
 
 def build(request) -> SimBackend:
     exp = request.exp
-    return SimBackend(request.robot, exp.plant, 1.0 / exp.rate_hz, clock=_CLOCK[request.pacing])
+    return SimBackend(request.robot, exp.plant, 1.0 / exp.rate_hz, clock=_CLOCK[request.pacing],
+                      stepping=request.options.get("stepping") or "blocks")

@@ -69,6 +69,30 @@ def main() -> None:
         f(1, *args)  # compiled before counting
         out[name] = [allocations(f, 1, *args), allocations(f, 1000, *args)]
     out["ring_rows_overflowed"] = [int(ring.header[0]), int(ring.header[2])]
+    # the unpaced simulator's compiled blocks: one call of 1 slot against one of 1000 slots
+    from ailc_hw.loop import TrialTiming
+    from ailc_hw.sim import lockstep
+
+    sim.stepping = "blocks"
+    sim.open()
+    sim.set_state(s.ref.q[0], s.ref.qd[0])
+    sim.start_trial(0, ctl.slots)
+    ctl.begin(np.zeros(ctl.slots), np.zeros((ctl.slots, 6)), np.zeros(6))
+    sim.enable()
+    timing = TrialTiming.allocate(ctl.slots)
+    arrays = (timing.start_ns, timing.lateness_ns, timing.read_ns, timing.compute_ns,
+              timing.write_ns, timing.ran)
+    stop = np.zeros(1, np.int64)
+    args = ctl.compiled_args(np.zeros(6), np.zeros(6))
+    sim.run_block(0, 1, stop, args, arrays, args[1])  # compiled before counting
+    before = rtsys.get_allocation_stats().alloc
+    sim.run_block(0, 1, stop, args, arrays, args[1])
+    one = rtsys.get_allocation_stats().alloc - before
+    before = rtsys.get_allocation_stats().alloc
+    ended = sim.run_block(1, 1001, stop, args, arrays, args[1])
+    out["blocks"] = [one, rtsys.get_allocation_stats().alloc - before]
+    assert ended[0] == lockstep.BLOCK_DONE, ended
+    sim.disable()
     del rest, ctl
     ring.close()
     print(json.dumps(out))

@@ -42,8 +42,11 @@ class RecordingBackend:
 
 
 def session(tmp_path, overrides=None, robot_edit=None, tau_f=0.0, pacing="none", wrap=None,
-            duration=1.0, iterations=2, clock="virtual", host_clock=None):
-    """host_clock: a simulated host (ailc_hw.clock) for the loop and the wall-clock plant."""
+            duration=1.0, iterations=2, clock="virtual", host_clock=None, stepping="cycles"):
+    """host_clock: a simulated host (ailc_hw.clock) for the loop and the wall-clock plant.
+    stepping: "cycles" (default here: every cycle through the HAL, the path a hardware backend
+    runs, which these tests patch and inject into) or "blocks" (the CLI's default for an unpaced
+    sim run; tests/test_lockstep.py checks it gives the same run)."""
     from ailc_hw.clock import HOST_CLOCK
 
     host_clock = host_clock or HOST_CLOCK
@@ -56,7 +59,8 @@ def session(tmp_path, overrides=None, robot_edit=None, tau_f=0.0, pacing="none",
     base = {"trial_duration_s": duration, "iterations": iterations, "robot": str(robot_file)}
     exp, robot = load_experiment(CONFIGS / "paper.yaml", {**base, **(overrides or {})})
     ref = generate(robot, exp.reference, 1.0 / exp.rate_hz, exp.trial_duration_s)
-    sim = SimBackend(robot, exp.plant, 1.0 / exp.rate_hz, clock=clock, host_clock=host_clock)
+    sim = SimBackend(robot, exp.plant, 1.0 / exp.rate_hz, clock=clock, host_clock=host_clock,
+                     stepping=stepping)
     backend = wrap(sim) if wrap else sim
     s = Session(exp, robot, backend, ref, controller_units(robot, exp.units), theta_star=9.5,
                 out_dir=Path(tmp_path) / "run", pacing=pacing, clock=host_clock)
@@ -84,3 +88,23 @@ def raise_in_cycle(monkeypatch, at_call: int, exc: BaseException):
 
     monkeypatch.setattr(trial.TrialController, "cycle", cycle)
     return lambda: monkeypatch.setattr(trial.TrialController, "cycle", original)
+
+
+def raise_in_block(monkeypatch, at_cycle: int, exc: BaseException):
+    """The compiled blocks' counterpart of raise_in_cycle: raise exc from the simulator's
+    run_block (where a Ctrl-C lands between two blocks) once at_cycle trial cycles have run,
+    counted over the whole process. Returns a function that puts the real method back."""
+    from ailc_hw.sim import SimBackend
+
+    original = SimBackend.run_block
+    done = {"n": 0}
+
+    def run_block(self, first, end, *args):
+        if done["n"] + (end - first) >= at_cycle:
+            raise exc
+        ended, last, code = original(self, first, end, *args)
+        done["n"] += last - first + 1
+        return ended, last, code
+
+    monkeypatch.setattr(SimBackend, "run_block", run_block)
+    return lambda: monkeypatch.setattr(SimBackend, "run_block", original)

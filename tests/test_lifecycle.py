@@ -347,7 +347,7 @@ def test_fault_state_holds_zero_torque_until_cleared(tmp_path):
 def test_compiled_cycle_plant_and_encoders_allocate_nothing_per_cycle():
     """numba's own allocation counters (NUMBA_NRT_STATS, in a child): 1000 calls from compiled
     code allocate exactly what 1 call does (the arguments' boxing at the boundary), i.e. nothing
-    per cycle."""
+    per cycle; and an unpaced simulator block of 1000 slots allocates what one of 1 slot does."""
     import json
     import os
     import subprocess
@@ -362,7 +362,7 @@ def test_compiled_cycle_plant_and_encoders_allocate_nothing_per_cycle():
     counts = json.loads(done.stdout.strip().splitlines()[-1])
     pushed, overflowed = counts.pop("ring_rows_overflowed")
     assert (pushed, overflowed) == (512, 490)  # the cycle's ring push ran both ways: row, overflow
-    assert set(counts) == {"cycle", "plant", "encoders"}
+    assert set(counts) == {"cycle", "plant", "encoders", "blocks"}
     for name, (once, thousand) in counts.items():
         assert thousand == once, f"{name}: {once} allocations for 1 call, {thousand} for 1000"
 

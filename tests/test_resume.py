@@ -34,12 +34,18 @@ def test_more_iterations_continue_bit_for_bit(tmp_path, uninterrupted):
     assert main(["replay", str(out)]) == 0
 
 
-def test_a_run_interrupted_mid_trial_reruns_that_trial_only(tmp_path, monkeypatch, uninterrupted):
-    from helpers import raise_in_cycle
+@pytest.mark.parametrize("stepping", ["cycles", "blocks"])
+def test_a_run_interrupted_mid_trial_reruns_that_trial_only(tmp_path, monkeypatch, uninterrupted,
+                                                           stepping):
+    from helpers import raise_in_block, raise_in_cycle
 
     out = tmp_path / "run"
-    restore = raise_in_cycle(monkeypatch, 2001 + 2001 + 700, KeyboardInterrupt())  # trial 2
-    assert main(COMMON + ["--iterations", "4", "--no-log", "--out", str(out)]) == 130
+    if stepping == "cycles":  # warm-ups counted
+        restore = raise_in_cycle(monkeypatch, 2001 + 2001 + 700, KeyboardInterrupt())  # trial 2
+    else:
+        restore = raise_in_block(monkeypatch, 2001 + 2001 + 700, KeyboardInterrupt())
+    assert main(COMMON + ["--iterations", "4", "--no-log", "--out", str(out),
+                          "--sim-stepping", stepping]) == 130
     restore()
     done, _ = e_sums(out)
     assert done == uninterrupted[:2]  # trials 0 and 1 learned; trial 2 was cut

@@ -45,9 +45,12 @@ def test_every_trial_file_is_complete_and_holds_one_message_per_cycle(logged_run
         with open(path, "rb") as f:
             reader = make_reader(f)
             summ = reader.get_summary()
+            # a channel is in the file from its first message on (the Foxglove writer): a clean
+            # trial has no /events
             topics = {c.topic for c in summ.channels.values()}
-            assert {"/joint_states", "/learning", "/events", "/loop/timing",
-                    "/trial/summary"} <= topics
+            assert {"/joint_states", "/learning", "/loop/timing", "/trial/summary"} <= topics
+            assert topics <= {"/joint_states", "/learning", "/events", "/loop/timing",
+                              "/trial/summary"}
             # issue 13: the per-cycle message is binary (protobuf), self-described in the file:
             # a generic reader (Foxglove's, mcap-protobuf-support's) builds the type from it
             joints = next(c for c in summ.channels.values() if c.topic == "/joint_states")
@@ -331,6 +334,64 @@ def test_old_json_logs_are_still_read(tmp_path):
     assert js["count"] == 50
     assert np.array_equal(js["q"], rows[:, lay.q]) and np.array_equal(js["q_d"], rows[:, lay.q_d])
     assert np.allclose(js["qbar"], rows[:, lay.qbar], rtol=1e-6) and np.all(js["theta"] == 0.25)
+
+
+def test_logs_of_the_first_binary_layout_are_still_read():
+    """tests/data/trial_protobuf_v1.mcap was written by the writer before the fixed-width layout
+    (varint slot, zigzag lateness, the mcap package's writer); the arrays beside it were read back
+    by the reader of that time. It reads the same through the schema it carries."""
+    from ailc_hw.telemetry.mcap_log import read_trial
+
+    data = Path(__file__).with_name("data")
+    js = read_trial(data / "trial_protobuf_v1.mcap")["joint_states"]
+    expected = np.load(data / "trial_protobuf_v1_expected.npz")
+    assert js["count"] == 101
+    for key in expected.files:
+        assert np.array_equal(js[key], expected[key], equal_nan=True), key
+
+
+def test_the_fixed_layout_is_plain_protobuf_that_its_registered_schema_decodes(logged_run):
+    """The writer's numpy-encoded messages: the protobuf library (built from the schema the file
+    registers, as Foxglove builds it) decodes every one to the values written, float32 exact;
+    with no zero field they are byte for byte protobuf's own encoding; and the fast reader's
+    arrays equal the library's message by message."""
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+    from mcap.reader import make_reader
+
+    from ailc_hw.telemetry import joint_state_pb as pb
+
+    rng = np.random.default_rng(4)
+    values = rng.normal(size=(4, 6)).astype(np.float32)
+    for slot, t, late in ((7, 0.123, -5), (0, 0.0, 0), (2**32 - 1, 1e300, -(2**63))):
+        data = pb.encode(slot, t, late, *values)
+        m = pb.JointState.FromString(data)
+        assert (m.slot, m.t, m.lateness_ns) == (slot, t, late)
+        for name, v in zip(pb.ARRAYS, values):
+            assert np.array_equal(np.array(getattr(m, name), np.float32), v)
+    assert pb.encode(7, 0.5, 9, *values) == pb.JointState(
+        slot=7, t=0.5, lateness_ns=9, q=values[0], q_d=values[1], nu=values[2],
+        tau=values[3]).SerializeToString()
+    out, _ = logged_run
+    path = out / "tau_f_0.5" / "trial_01.mcap"
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        messages = [(s, m) for s, ch, m in reader.iter_messages(topics=["/joint_states"])]
+    schema = messages[0][0]
+    assert (schema.name, schema.encoding) == (pb.NAME, "protobuf")
+    pool = descriptor_pool.DescriptorPool()
+    for file in descriptor_pb2.FileDescriptorSet.FromString(schema.data).file:
+        pool.Add(file)
+    cls = message_factory.GetMessageClass(pool.FindMessageTypeByName(pb.NAME))
+    fast = pb.decode_block([m.data for _, m in messages])
+    assert fast is not None and fast["slot"].size == len(messages) > 1000
+    for i in (0, 1, len(messages) // 2, len(messages) - 1):
+        m = cls.FromString(messages[i][1].data)
+        assert m.slot == fast["slot"][i] and m.t == fast["t"][i]
+        assert m.lateness_ns == fast["lateness_ns"][i]
+        for name in pb.ARRAYS:
+            assert np.array_equal(np.array(getattr(m, name)), fast[name][i])
+    # a message of another layout is not taken for this one: decode_block declines
+    assert pb.decode_block([messages[0][1].data[:-4] + b"\x00" * 4, b"x" * 127]) is None
 
 
 def test_binary_logs_rebuild_qbar_and_theta(logged_run):

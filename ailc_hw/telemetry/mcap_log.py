@@ -13,7 +13,6 @@ import numpy as np
 import orjson
 from mcap.exceptions import McapError
 from mcap.reader import NonSeekingReader, make_reader
-from mcap.writer import CompressionType, IndexType, Writer
 
 from . import joint_state_pb as pb
 from . import ring as R
@@ -72,74 +71,86 @@ def joint_state_json(r: np.ndarray, r32: np.ndarray, lay: R.Layout) -> bytes:
 
 class TrialLogWriter:
     """joint_encoding "protobuf" (ailc_hw.JointState, joint_state_pb) for /joint_states; "json"
-    writes the format of the logs before it (kept for the readers' compatibility tests)."""
+    writes the format of the logs before it (kept for the readers' compatibility tests).
+
+    The file is written by the Foxglove SDK's MCAP writer (Rust): 2.5 us a message where the mcap
+    package's pure-Python writer took 9 us, which at unpaced speed held the writer's core."""
 
     def __init__(self, path: Path, metadata: dict, robot_yaml: str, flush_period_s: float = 1.0,
                  chunk_size: int = 1 << 20, joint_encoding: str = "protobuf"):
+        import foxglove
+        from foxglove.mcap import MCAPCompression, MCAPWriteOptions
+
         self.path = Path(path)
         self.part = self.path.with_name(self.path.name + ".part")
         self.file = open(self.part, "wb")
         # no message index: 16 uncompressed bytes per message (320 kB a 20 s trial) that a reader
-        # needs only to seek inside a chunk; the chunk index stays (the spec makes both optional)
-        self.writer = Writer(self.file, chunk_size=chunk_size, compression=CompressionType.ZSTD,
-                             index_types=IndexType.ALL & ~IndexType.MESSAGE)
-        self.writer.start(profile="", library="ailc-hw")
-        self.channels = {}
+        # needs only to seek inside a chunk; the chunk index stays (the spec makes both optional).
+        # One compression thread: the control process has the other core.
+        options = MCAPWriteOptions(compression=MCAPCompression.Zstd, chunk_size=chunk_size,
+                                   emit_message_indexes=False, compression_threads=0)
+        self.context = foxglove.Context()  # this file's channels only
+        self.writer = foxglove.open_mcap(self.file, context=self.context, writer_options=options)
         self.binary = joint_encoding == "protobuf"
+        self.channels = {}
         for topic, (name, schema) in SCHEMAS.items():
             if topic == TOPIC_JOINTS and self.binary:
-                sid = self.writer.register_schema(pb.NAME, "protobuf", pb.schema_data())
-                self.channels[topic] = self.writer.register_channel(topic, "protobuf", sid)
-                continue
-            sid = self.writer.register_schema(name, "jsonschema", json.dumps(schema).encode())
-            self.channels[topic] = self.writer.register_channel(topic, "json", sid)
+                spec = foxglove.Schema(name=pb.NAME, encoding="protobuf", data=pb.schema_data())
+                encoding = "protobuf"
+            else:
+                spec = foxglove.Schema(name=name, encoding="jsonschema",
+                                       data=json.dumps(schema).encode())
+                encoding = "json"
+            self.channels[topic] = foxglove.Channel(topic, message_encoding=encoding, schema=spec,
+                                                    context=self.context)
         for name, record in metadata.items():
-            self.writer.add_metadata(name, {k: (v if isinstance(v, str) else json.dumps(v))
-                                            for k, v in record.items()})
+            self.writer.write_metadata(name, {k: (v if isinstance(v, str) else json.dumps(v))
+                                              for k, v in record.items()})
         now = time.time_ns()
-        self.writer.add_attachment(now, now, "robot.yaml", "application/yaml", robot_yaml.encode())
+        self.writer.attach(log_time=now, create_time=now, name="robot.yaml",
+                           media_type="application/yaml", data=robot_yaml.encode())
         self.flush_period = flush_period_s
         self._last_flush = time.monotonic()
         self.messages = 0
-        self._seq = 0
         self._last_time = 0
-
-    def _add(self, topic: str, log_time: int, obj: dict) -> None:
-        log_time = max(int(log_time), self._last_time)
-        self._last_time = log_time
-        self.writer.add_message(self.channels[topic], log_time,
-                                orjson.dumps(obj, option=orjson.OPT_SERIALIZE_NUMPY), log_time,
-                                self._seq)
-        self._seq += 1
-        self.messages += 1
+        self._block = None
 
     def add_rows(self, rows: np.ndarray) -> None:
-        channel = self.channels[TOPIC_JOINTS]
+        log = self.channels[TOPIC_JOINTS].log
         lay = R.Layout.of(rows)
+        # log times never go back: a row stamped before the last message is logged at its time
+        starts = np.maximum.accumulate(np.maximum(rows[:, R.COL_START_NS].astype(np.int64),
+                                                  self._last_time)).tolist()
         if self.binary:
-            # one conversion per block: protobuf takes Python floats fastest (~10 us a message)
-            head = rows[:, [R.COL_START_NS, R.COL_SLOT, R.COL_LATENESS_NS]].astype(np.int64).tolist()
-            times = rows[:, R.COL_T].tolist()
-            q, q_d, nu, tau = (rows[:, cols].astype(np.float32).tolist()
-                               for cols in (lay.q, lay.q_d, lay.nu, lay.tau))
-            for i, (start, slot, late) in enumerate(head):
-                data = pb.encode(slot, times[i], late, q[i], q_d[i], nu[i], tau[i])
-                self._put(channel, start, data)
+            block = self._block_for(rows.shape[0], lay.n)
+            block["slot"] = rows[:, R.COL_SLOT]
+            block["t"] = rows[:, R.COL_T]
+            block["lateness_ns"] = rows[:, R.COL_LATENESS_NS]
+            for name in pb.ARRAYS:
+                block[name] = rows[:, getattr(lay, name)]
+            raw, size = block.tobytes(), block.itemsize
+            for i, start in enumerate(starts):
+                log(raw[i * size:(i + 1) * size], log_time=start)
         else:
             rows32 = rows.astype(np.float32)
-            for r, r32 in zip(rows, rows32):
-                self._put(channel, int(r[R.COL_START_NS]), joint_state_json(r, r32, lay))
+            for r, r32, start in zip(rows, rows32, starts):
+                log(joint_state_json(r, r32, lay), log_time=start)
+        if starts:
+            self._last_time = starts[-1]
+        self.messages += len(starts)
         self.flush_if_due()
 
-    def _put(self, channel: int, start_ns: int, data: bytes) -> None:
-        log_time = max(start_ns, self._last_time)
-        self._last_time = log_time
-        self.writer.add_message(channel, log_time, data, log_time, self._seq)
-        self._seq += 1
-        self.messages += 1
+    def _block_for(self, rows: int, n: int) -> np.ndarray:
+        """A record array reused across blocks (tags set once)."""
+        if self._block is None or self._block.shape[0] < rows or \
+                self._block.dtype != pb.wire_dtype(n):
+            self._block = pb.empty_block(max(rows, 2000), n)
+        return self._block[:rows]
 
     def add(self, topic: str, obj: dict) -> None:
-        self._add(topic, self._last_time, obj)
+        self.channels[topic].log(orjson.dumps(obj, option=orjson.OPT_SERIALIZE_NUMPY),
+                                 log_time=self._last_time)
+        self.messages += 1
 
     def end_of_trial(self) -> None:
         """Close the cycles' chunk and time what follows 1 ns after the last cycle: the
@@ -153,12 +164,14 @@ class TrialLogWriter:
             self.flush()
 
     def flush(self) -> None:
-        self.writer.flush()  # closes the open chunk: every message so far is on disk
+        self.writer.flush()  # closes the open chunk and writes it out: every message so far
         os.fsync(self.file.fileno())
         self._last_flush = time.monotonic()
 
     def finish(self) -> Path:
-        self.writer.finish()
+        self.writer.close()
+        for channel in self.channels.values():
+            channel.close()
         self.file.flush()
         os.fsync(self.file.fileno())
         self.file.close()
@@ -190,12 +203,13 @@ def read_trial(path: Path, topics=None) -> dict:
                     # that reach it are read (the files have chunk indexes, no message indexes)
                     stats = reader.get_summary().statistics
                     start = stats.message_end_time if stats and stats.message_count else None
-                for _, ch, msg in reader.iter_messages(topics=topics, starting_at=start,
-                                                       log_time_order=False):
-                    _collect(out, ch, msg.data, msg.log_time)
+                for schema, ch, msg in reader.iter_messages(topics=topics, starting_at=start,
+                                                            log_time_order=False):
+                    _collect(out, schema, ch, msg.data, msg.log_time)
         except (McapError, ValueError, EOFError, OSError):
             complete = False
             out.update(messages=0, learning=[], events=[], timing=[], summary=[], rows=[])
+            out.pop("binary", None)
     if not complete:
         out["recovered"] = True
         with open(path, "rb") as f:
@@ -207,14 +221,15 @@ def read_trial(path: Path, topics=None) -> dict:
                 pass
         with open(path, "rb") as f:
             try:
-                for _, ch, msg in NonSeekingReader(f).iter_messages(log_time_order=False):
+                for schema, ch, msg in NonSeekingReader(f).iter_messages(log_time_order=False):
                     if topics is None or ch.topic in topics:
-                        _collect(out, ch, msg.data, msg.log_time)
+                        _collect(out, schema, ch, msg.data, msg.log_time)
             except Exception:  # noqa: BLE001 - the truncated tail ends the intact messages
                 pass
     rows = out.pop("rows")
-    out["joint_states"] = _stack(rows)
-    if out.pop("binary", False):
+    binary = out.pop("binary", None)
+    out["joint_states"] = _stack_binary(*binary) if binary else _stack(rows)
+    if binary:
         _rebuild(out)
     return out
 
@@ -242,14 +257,14 @@ def _rebuild(out: dict) -> None:
         js["theta"] = np.full(js["count"], np.nan)
 
 
-def _collect(out: dict, channel, data: bytes, log_time: int = 0) -> None:
+def _collect(out: dict, schema, channel, data: bytes, log_time: int = 0) -> None:
     topic = channel.topic
     out["messages"] += 1
     if topic == TOPIC_JOINTS and channel.message_encoding == "protobuf":
-        obj = pb.decode(data)
-        obj["start_ns"] = log_time
-        out["rows"].append(obj)
-        out["binary"] = True
+        # kept as bytes: decoded together at the end (joint_state_pb.decode_block)
+        datas, times, _ = out.setdefault("binary", ([], [], schema.data if schema else b""))
+        datas.append(data)
+        times.append(log_time)
         return
     obj = orjson.loads(data)
     if topic == TOPIC_JOINTS:
@@ -263,6 +278,20 @@ def _collect(out: dict, channel, data: bytes, log_time: int = 0) -> None:
         out["timing"].append(obj)
     elif topic == TOPIC_SUMMARY:
         out["summary"].append(obj)
+
+
+def _stack_binary(datas: list, times: list, schema: bytes) -> dict:
+    """The binary joint states, in one numpy pass when they have this writer's fixed layout,
+    else message by message through the schema their file registered (the first binary layout)."""
+    block = pb.decode_block(datas)
+    if block is None:
+        rows = [pb.decode_with_schema(d, schema) | {"start_ns": t} for d, t in zip(datas, times)]
+        return _stack(rows)
+    order = np.argsort(block["slot"], kind="stable")
+    js = {key: value[order] for key, value in block.items()}
+    js["start_ns"] = np.asarray(times, np.int64)[order]
+    js["count"] = len(datas)
+    return js
 
 
 def _stack(rows: list) -> dict:
