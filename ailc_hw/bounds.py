@@ -87,6 +87,37 @@ def paper_bounds(robot: Robot, ref: JointReference, exp: ExperimentConfig,
                        star / units.robust_gain_scale)
 
 
+def cached_bounds(robot: Robot, ref: JointReference, exp: ExperimentConfig,
+                  units: ControllerUnits) -> PaperBounds:
+    """paper_bounds(), kept on disk (its sampled maxima are 0.8 s of every start-up). The key is
+    everything they depend on: the project's sources, the robot and the whole experiment (the
+    reference is made from both), numpy's version. A file that does not read back is computed
+    again; floats go through JSON exactly (repr)."""
+    import hashlib
+    import json
+    import os
+
+    from ._numba_cache import cache_dir, source_hash
+
+    key = hashlib.sha256(json.dumps({
+        "sources": source_hash(), "robot": robot.config.model_dump(mode="json"),
+        "experiment": exp.model_dump(mode="json"), "numpy": np.__version__},
+        sort_keys=True).encode())
+    path = cache_dir("bounds") / f"{key.hexdigest()[:32]}.json"
+    try:
+        return PaperBounds(**json.loads(path.read_text()))
+    except (OSError, ValueError, TypeError):
+        pass  # not cached yet, or unreadable: compute it
+    bounds = paper_bounds(robot, ref, exp, units)
+    tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp")
+    try:
+        tmp.write_text(json.dumps(bounds.as_dict()))
+        os.replace(tmp, path)  # atomic: a parallel run never reads half a file
+    except OSError:
+        tmp.unlink(missing_ok=True)  # a full or read-only cache costs the next run time only
+    return bounds
+
+
 def _closed_loop_radius(m: float, b: float, kp: float, g: float, rho: float, dt: float) -> float:
     """Spectral radius of one joint m e'' = -b e' - tau, tau = kp e + g nu, nu = T_f(e), sampled
     at dt with the torque held over the period (ZOH) and the discrete filter of the estimators."""

@@ -50,7 +50,7 @@ def _overrides(args) -> dict:
 
 def _prepare(args):
     """Everything that is checked before anything moves: config, reference, bounds."""
-    from .bounds import paper_bounds, sampled_gain_check
+    from .bounds import cached_bounds, sampled_gain_check
     from .config.experiment import load_experiment
     from .reference import cached
     from .units import controller_units
@@ -70,7 +70,7 @@ def _prepare(args):
     check_memory(exp, robot.n, getattr(args, "memory_budget_mb", DEFAULT_BUDGET_MB))
     units = controller_units(robot, exp.units)
     ref = cached(robot, exp.reference, 1.0 / exp.rate_hz, exp.trial_duration_s)
-    bounds = paper_bounds(robot, ref, exp, units)
+    bounds = cached_bounds(robot, ref, exp, units)
     theta_star = bounds.theta_star if exp.learning.theta_star == "auto" else exp.learning.theta_star
     gains = sampled_gain_check(robot, ref, exp, units, exp.plant.amplifier)
     return exp, robot, units, ref, bounds, theta_star, gains

@@ -85,8 +85,9 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as d:
         d = Path(d)
         with contextlib.redirect_stdout(io.StringIO()):
-            cli(["run", "--backend", "sim", "--iterations", "1", "--duration", "1", "--quiet",
-                 "--out", str(d / "warm")])  # compile / warm the cache outside the measurement
+            # compile / warm numba's cache and the reference's (the default 20 s trial) first
+            cli(["run", "--backend", "sim", "--iterations", "1", "--quiet", "--out",
+                 str(d / "warm")])
         runs = {"blocks": _in_process(cli, d), "cycles": _in_process(cli, d, "--sim-stepping",
                                                                        "cycles")}
         commands = {"blocks": _as_command(d), "cycles": _as_command(d, "--sim-stepping", "cycles"),

@@ -91,3 +91,34 @@ def test_the_cached_reference_is_the_generated_one_and_a_bad_file_is_regenerated
     strict = exp.reference.model_copy(update={"limit_margin_deg": 170.0})
     with pytest.raises(reference.ReferenceError, match="limit_margin_deg"):
         reference.cached(robot, strict, 1e-3, 2.0)
+
+
+def test_the_cached_bounds_are_the_computed_ones_and_keyed_by_the_experiment(tmp_path,
+                                                                             monkeypatch):
+    """Issue 13: (7)-(8)'s sampled bounds are kept on disk too (0.8 s of every start-up): the
+    cached ones equal a fresh computation field by field, bit for bit; another experiment value
+    is another key; an unreadable file is computed again."""
+    from ailc_hw import bounds as B
+    from ailc_hw.config.experiment import load_experiment
+    from ailc_hw.reference import generate
+    from ailc_hw.units import controller_units
+
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    exp, robot = load_experiment(CONFIGS / "paper.yaml", {"trial_duration_s": 2.0})
+    ref = generate(robot, exp.reference, 1e-3, 2.0)
+    units = controller_units(robot, exp.units)
+    calls = []
+    real = B.paper_bounds
+    monkeypatch.setattr(B, "paper_bounds", lambda *a: calls.append(a) or real(*a))
+    first = B.cached_bounds(robot, ref, exp, units)
+    again = B.cached_bounds(robot, ref, exp, units)
+    assert len(calls) == 1 and again == first == real(robot, ref, exp, units)
+    assert [float(v).hex() for v in again.as_dict().values() if isinstance(v, float)] == \
+        [float(v).hex() for v in first.as_dict().values() if isinstance(v, float)]
+    other, _ = load_experiment(CONFIGS / "paper.yaml", {"trial_duration_s": 2.0,
+                                                         "bounds.samples": 150})
+    B.cached_bounds(robot, ref, other, units)
+    assert len(calls) == 2
+    for f in (tmp_path / "ailc-hw" / "bounds").glob("*.json"):
+        f.write_text("{not json")
+    assert B.cached_bounds(robot, ref, exp, units) == first and len(calls) == 3

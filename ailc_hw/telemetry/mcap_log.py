@@ -116,7 +116,10 @@ class TrialLogWriter:
         self._block = None
 
     def add_rows(self, rows: np.ndarray) -> None:
-        log = self.channels[TOPIC_JOINTS].log
+        # the channel's compiled log(bytes, log_time, sink_id), not its Python wrapper (which
+        # only re-checks the type: 1 us of the 3.6 a message)
+        log = self.channels[TOPIC_JOINTS].base.log
+
         lay = R.Layout.of(rows)
         # log times never go back: a row stamped before the last message is logged at its time
         starts = np.maximum.accumulate(np.maximum(rows[:, R.COL_START_NS].astype(np.int64),
@@ -130,11 +133,11 @@ class TrialLogWriter:
                 block[name] = rows[:, getattr(lay, name)]
             raw, size = block.tobytes(), block.itemsize
             for i, start in enumerate(starts):
-                log(raw[i * size:(i + 1) * size], log_time=start)
+                log(raw[i * size:(i + 1) * size], start, None)
         else:
             rows32 = rows.astype(np.float32)
             for r, r32, start in zip(rows, rows32, starts):
-                log(joint_state_json(r, r32, lay), log_time=start)
+                log(joint_state_json(r, r32, lay), start, None)
         if starts:
             self._last_time = starts[-1]
         self.messages += len(starts)
