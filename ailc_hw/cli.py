@@ -85,28 +85,54 @@ def cmd_bounds(args, out) -> int:
 
 
 def cmd_replay(args, out) -> int:
-    from .replay import load_run, print_replay, relog_to_rerun, write_report
+    from .replay import load_run, print_replay, relog_to_rerun
 
-    trials = load_run(args.path, per_trial_only=args.command == "report")
+    if args.command == "report":
+        return _report(args, out)
+    trials = load_run(args.path)
     if not trials:
         out.print(f"no trial logs under {args.path}")
         return 1
     print_replay(out, trials)
-    if args.command == "report":
-        import multiprocessing as mp
-        from concurrent.futures import ProcessPoolExecutor
-
-        from .replay import prefetch_joint_states
-
-        with ProcessPoolExecutor(2, mp_context=mp.get_context("spawn")) as pool:
-            prefetch_joint_states(trials, pool)
-            md = write_report(trials, args.out or args.path / "report")
-        out.print(f"report: {md}")
-    elif args.rrd or args.dashboard:
+    if args.rrd or args.dashboard:
         uri = relog_to_rerun(trials, str(args.rrd) if args.rrd else None, args.dashboard,
                              args.dashboard_port)
         out.print(f"re-logged to {args.rrd or uri}")
     return 0
+
+
+def _report(args, out) -> int:
+    """The report of a run: the logs are read on two spawned processes (the end-of-trial messages
+    of every trial, then the cycles of the trials drawn) while this process imports matplotlib on
+    a thread (the main thread only waits on the pool meanwhile)."""
+    import multiprocessing as mp
+    import threading
+    from concurrent.futures import ProcessPoolExecutor
+
+    from .replay import (load_run, prefetch_joint_states, print_replay, start_drawn_reads,
+                         write_report)
+
+    plotting = threading.Thread(target=_import_matplotlib, daemon=True)
+    plotting.start()
+    with ProcessPoolExecutor(2, mp_context=mp.get_context("spawn")) as pool:
+        started = start_drawn_reads(args.path, pool)
+        trials = load_run(args.path, per_trial_only=True, pool=pool)
+        if not trials:
+            out.print(f"no trial logs under {args.path}")
+            return 1
+        prefetch_joint_states(trials, pool, started)
+        print_replay(out, trials)
+        plotting.join()
+        md = write_report(trials, args.out or args.path / "report")
+    out.print(f"report: {md}")
+    return 0
+
+
+def _import_matplotlib() -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot  # noqa: F401
 
 
 def cmd_calibrate(args, out) -> int:

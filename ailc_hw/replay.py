@@ -20,15 +20,36 @@ def e_sum_from_log(js: dict) -> float:
     return e_sum(js["q_d"] - js["q"])
 
 
-def load_run(path: Path, per_trial_only: bool = False) -> list[dict]:
+def _read_trial_topics(path: Path) -> dict:
+    """read_trial of the end-of-trial messages, their long lists as numpy arrays (a worker of
+    load_run's pool returns them: arrays cross the pipe in one piece)."""
+    t = read_trial(path, TRIAL_TOPICS)
+    for m in t["learning"]:
+        for key in ("theta", "w"):
+            if m.get(key) is not None:
+                m[key] = np.asarray(m[key], float)
+    for m in t["timing"]:
+        for key in ("lateness_ns", "read_ns", "compute_ns", "write_ns", "slots"):
+            if m.get(key) is not None:
+                m[key] = np.asarray(m[key], np.int64)
+    return t
+
+
+def load_run(path: Path, per_trial_only: bool = False, pool=None) -> list[dict]:
     """Every trial of a run directory (or one trial file), read and summarised. per_trial_only:
     skip the per-cycle joint states where the trial's own summary message gives its e_sum (a
-    figure over all trials needs no more; older logs and cut trials are read in full)."""
+    figure over all trials needs no more; older logs and cut trials are read in full); those
+    reads go on ``pool`` when one is given (a process pool: the JSON of 40 trials' learning and
+    timing messages is 1.1 s to parse)."""
     path = Path(path)
     files = [path] if path.is_file() else trial_files(path)
     trials = []
-    for f in files:
-        t = read_trial(f, TRIAL_TOPICS) if per_trial_only else None
+    if per_trial_only:
+        topics = (pool.map(_read_trial_topics, files, chunksize=max(1, len(files) // 8)) if pool
+                  else map(_read_trial_topics, files))
+    else:
+        topics = [None] * len(files)
+    for f, t in zip(files, topics):
         if t is None or not (t["summary"] and t["summary"][0].get("e_sum") is not None):
             t = read_trial(f)
         meta = t["metadata"].get("trial", {})
@@ -65,10 +86,12 @@ def joint_states(trial: dict) -> dict:
     return trial["joint_states"]
 
 
-def prefetch_joint_states(trials: list[dict], pool) -> None:
+def prefetch_joint_states(trials: list[dict], pool, started: dict | None = None) -> None:
     """Start reading the cycles of the trials the report draws (the first and the last of each
     set) on `pool`, while this process imports matplotlib and draws: the Python mcap reader
-    walking ~20 000 records a trial is most of the report's time."""
+    walking ~20 000 records a trial is most of the report's time. ``started``: reads already
+    submitted by path (start_drawn_reads), used where they match."""
+    started = started or {}
     sets: dict[str, list[dict]] = {}
     for t in trials:
         sets.setdefault(t["set"], []).append(t)
@@ -76,7 +99,18 @@ def prefetch_joint_states(trials: list[dict], pool) -> None:
         s.sort(key=lambda t: t["k"])
         for t in {id(s[0]): s[0], id(s[-1]): s[-1]}.values():
             if t["joint_states"]["count"] == 0 and t["samples"]:
-                t["_joint_states_future"] = pool.submit(_read_joint_states, t["path"])
+                t["_joint_states_future"] = started.get(str(t["path"])) or pool.submit(
+                    _read_joint_states, t["path"])
+
+
+def start_drawn_reads(run_dir: Path, pool) -> dict:
+    """Before anything is read: submit the cycles of the first and the last trial file of each
+    set directory (those the report draws, in a run's layout), so that they are read first."""
+    by_set: dict[Path, list[Path]] = {}
+    for f in trial_files(run_dir) if Path(run_dir).is_dir() else []:
+        by_set.setdefault(f.parent, []).append(f)
+    return {str(f): pool.submit(_read_joint_states, f)
+            for files in by_set.values() for f in dict.fromkeys((files[0], files[-1]))}
 
 
 def print_replay(console, trials: list[dict]) -> None:
