@@ -23,9 +23,12 @@ BROWSER_FLAGS = ["--no-sandbox", "--disable-quic", "--no-first-run", "--disable-
 
 # the browser renders in software on the same two cores: a paced run there misses deadlines and
 # its wall-clock plant trips on the gaps, which is not what this test is about; unpaced, the run
-# streams ~50x real time, long enough (many trials) for the page to load and draw
+# streams ~40x real time, long enough (many trials) for the page to load and draw. Every cycle
+# through the HAL (--sim-stepping cycles): the compiled blocks' ~100x real time, with the
+# dashboard's stream and a software-rendering browser on two cores, starved the browser until
+# a screenshot timed out (seen in CI)
 PACING = "none"
-RELAXED: list[str] = []
+RELAXED: list[str] = ["--sim-stepping", "cycles"]
 
 
 def _free_port() -> int:
