@@ -33,8 +33,12 @@ def _json_default(o):
     raise TypeError(f"not JSON serialisable: {type(o).__name__}")
 
 
-def atomic_write_json(path: Path, obj) -> None:
-    atomic_write_bytes(path, (json.dumps(obj, indent=1, default=_json_default) + "\n").encode())
+def atomic_write_json(path: Path, obj, compact: bool = False) -> None:
+    """Indented for a reader, or compact (one line: json's C encoder, ~10x faster than its
+    indenting Python one on a summary of 40 trials, for the writes between trials)."""
+    text = json.dumps(obj, default=_json_default) if compact else \
+        json.dumps(obj, indent=1, default=_json_default)
+    atomic_write_bytes(path, (text + "\n").encode())
 
 
 def save_theta(path: Path, theta: np.ndarray) -> str:

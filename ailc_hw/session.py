@@ -108,8 +108,9 @@ class Session:
                 "sets": [s.as_dict() for s in self.sets],
                 **self.summary_extra, "config": self.exp.model_dump()}
 
-    def write_summary(self) -> None:
-        atomic_write_json(self.out_dir / "summary.json", self.summary())
+    def write_summary(self, final: bool = False) -> None:
+        """Between trials compact (the same content, 10 ms a write less), indented at the end."""
+        atomic_write_json(self.out_dir / "summary.json", self.summary(), compact=not final)
 
     # --- between trials -----------------------------------------------------------------------------
     def attach_telemetry(self, telemetry) -> None:
@@ -399,7 +400,7 @@ class Session:
                                          "messages": [f[2] for f in files]}
             self._restore_signal_handlers(old_handlers)
             log.info("session end: %s; backend closed with zero torque", self.ended)
-            self.write_summary()
+            self.write_summary(final=True)
             log.removeHandler(handler)
             handler.close()
         return self.summary()

@@ -50,7 +50,7 @@ def monotonic_ns(typingctx):
     return types.int64(), codegen
 
 
-@njit(cache=True, nogil=True)  # other threads (the progress bar, an import) run meanwhile
+@njit(cache=True, nogil=True)  # the progress bar and the log watcher threads run meanwhile
 def run_block(first, end, stop, sim, ctl, timing):
     """Slots first..end-1 (tuples of arrays: SimBackend.run_block, TrialController.compiled_args).
     Returns (what ended the block, the last slot that ran, the trip code).

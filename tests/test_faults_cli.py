@@ -80,7 +80,10 @@ def _ours() -> set[str]:
 @pytest.mark.parametrize("go_on", [False, True])
 def test_a_killed_log_writer_stops_the_session_cleanly_or_is_survived_on_request(tmp_path, go_on):
     out = tmp_path / "run"
-    proc = _start(out, *(["--continue-without-log", "--iterations", "3"] if go_on else []))
+    # go on: 6 trials of 20 s, ~1 s of run after trial 0 at the compiled blocks' speed, so that
+    # the kill surely lands in it (3 trials of 2 s could all be done before it)
+    proc = _start(out, *(["--continue-without-log", "--iterations", "6", "--duration", "20"]
+                         if go_on else []))
     try:
         _wait_for(out / "tau_f_0" / "learned.json", proc)
         os.kill(_writer_of(proc.pid), signal.SIGKILL)
@@ -94,7 +97,7 @@ def test_a_killed_log_writer_stops_the_session_cleanly_or_is_survived_on_request
     if go_on:
         assert proc.returncode == 0, err
         assert summary["ended"] == "completed"
-        assert len(summary["sets"][0]["iterations"]) == 3
+        assert len(summary["sets"][0]["iterations"]) == 6
     else:
         assert proc.returncode == 7, err
         assert summary["end_cause"]["reason"] == "log lost"
