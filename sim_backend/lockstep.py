@@ -6,9 +6,9 @@ Why: unpaced, a cycle through the HAL's Python (read, cycle and write dispatched
 arguments unboxed) costs 22 us where its compiled work is 8 us, 7 of them the plant. The kernels
 and their order are those of the HAL path, so the results are the same to the bit (tested); what
 the block skips is only the interpreter between them. It runs only where that path would be
-trivial: the simulator's virtual clock, no injected faults, the host clock (Linux). A torque the
-plant refuses (not finite) ends the block before that write, and the HAL path then writes it, so
-the fault is raised, recorded and handled exactly as it would be."""
+trivial: the simulator's virtual clock, no injected faults, the host clock (64-bit Linux). A
+torque the plant refuses (not finite) ends the block before that write, and the HAL path then
+writes it, so the fault is raised, recorded and handled exactly as it would be."""
 
 from __future__ import annotations
 
@@ -25,7 +25,8 @@ from . import plant as pl
 
 #: Linux's CLOCK_MONOTONIC, the clock of time.perf_counter_ns (ailc_hw.clock.HOST_CLOCK)
 _CLOCK_MONOTONIC = 1
-AVAILABLE = sys.platform.startswith("linux")
+#: where the intrinsic's struct timespec (two 64-bit words) is libc's: 64-bit Linux
+AVAILABLE = sys.platform.startswith("linux") and sys.maxsize > 2**32
 
 # what a block ended on
 BLOCK_DONE, BLOCK_TRIP, BLOCK_STOP, BLOCK_REFUSED = 0, 1, 2, 3
@@ -36,13 +37,12 @@ def monotonic_ns(typingctx):
     """clock_gettime(CLOCK_MONOTONIC) from compiled code, by its libc symbol (cacheable: no
     address is baked in), in ns."""
     def codegen(context, builder, signature, args):
-        i64 = ir.IntType(64)
+        i32, i64 = ir.IntType(32), ir.IntType(64)
         timespec = ir.LiteralStructType([i64, i64])
         fn = cgutils.get_or_insert_function(
-            builder.module, ir.FunctionType(ir.IntType(32), [ir.IntType(32), timespec.as_pointer()]),
-            "clock_gettime")
+            builder.module, ir.FunctionType(i32, [i32, timespec.as_pointer()]), "clock_gettime")
         ts = cgutils.alloca_once(builder, timespec)
-        builder.call(fn, [ir.Constant(ir.IntType(32), _CLOCK_MONOTONIC), ts])
+        builder.call(fn, [ir.Constant(i32, _CLOCK_MONOTONIC), ts])
         sec = builder.load(cgutils.gep_inbounds(builder, ts, 0, 0))
         nsec = builder.load(cgutils.gep_inbounds(builder, ts, 0, 1))
         return builder.add(builder.mul(sec, ir.Constant(i64, 1_000_000_000)), nsec)
