@@ -172,6 +172,7 @@ def cmd_run(args, out) -> int:
     if not args.quiet and not cache_is_warm():
         out.print("first run of this version: compiling the numba kernels (~10-15 s, cached after)")
     exp, robot, units, ref, bounds, theta_star, gains = _prepare(args)
+    _raise_if_signalled()  # a signal lost inside the kernels' compilation stops here
     sets = list(exp.sets)
     for w in gains.warnings(theta_star):
         out.print(f"[yellow]warning:[/] theta* {w}")
@@ -244,6 +245,7 @@ def cmd_run(args, out) -> int:
         out.print(f"ailc-hw: {args.config.name}, {len(sets)} set(s) x {exp.iterations} trials x "
                   f"{exp.trial_duration_s:g} s at {exp.rate_hz:g} Hz, theta* = {theta_star:.4g} "
                   f"({exp.units}), backend {args.backend}, out {out_dir}")
+        _raise_if_signalled()  # the session's own handlers take over from here
         summary = session.run(sets)
     finally:
         live.close()
@@ -277,8 +279,27 @@ def _abandon(run_dir) -> None:
         shutil.rmtree(run_dir.path, ignore_errors=True)
 
 
+#: the start-up signal, once one came: an exception raised from a handler is lost when the signal
+#: lands inside a __del__ (llvmlite's, while numba compiles: seen), so it is also kept here and
+#: looked at once more before the session takes over
+_STARTUP_SIGNAL = [0]
+
+
 def _startup_signal(signum, frame):
+    _STARTUP_SIGNAL[0] = signum
     raise KeyboardInterrupt(f"signal {signum} during start-up")
+
+
+def _raise_if_signalled() -> None:
+    if _STARTUP_SIGNAL[0]:
+        raise KeyboardInterrupt(f"signal {_STARTUP_SIGNAL[0]} during start-up")
+
+
+def _quiet_lost_interrupt(unraisable) -> None:
+    """sys.unraisablehook during start-up: the handler's interrupt, dropped where it landed, is
+    not printed as a traceback (_raise_if_signalled acts on it); anything else is."""
+    if not (_STARTUP_SIGNAL[0] and isinstance(unraisable.exc_value, KeyboardInterrupt)):
+        sys.__unraisablehook__(unraisable)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -299,8 +320,10 @@ def main(argv: list[str] | None = None) -> int:
     # unwind like Ctrl-C: every finally runs, the log writer is stopped, nothing is left behind
     import signal
 
+    _STARTUP_SIGNAL[0] = 0
     for s in (signal.SIGTERM, signal.SIGHUP):
         signal.signal(s, _startup_signal)
+    previous_hook, sys.unraisablehook = sys.unraisablehook, _quiet_lost_interrupt
     try:
         if args.command == "config-doc":
             from .docs import config_reference
@@ -349,6 +372,8 @@ def main(argv: list[str] | None = None) -> int:
             print(f"ailc-hw: backend error, the arm was left disabled: {exc}", file=sys.stderr)
             return 6
         raise
+    finally:
+        sys.unraisablehook = previous_hook
 
 
 if __name__ == "__main__":

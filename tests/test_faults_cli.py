@@ -313,3 +313,37 @@ def test_resume_of_a_corrupt_state_file_is_refused_in_one_line(tmp_path, capsys,
     assert main(["run", "--resume", str(out), "--iterations", "3", "--quiet", "--no-log"]) == 2
     err = capsys.readouterr().err
     assert "unreadable" in err and "Traceback" not in err
+
+
+def test_a_start_up_signal_lost_where_it_landed_still_stops_the_start_up(tmp_path, monkeypatch,
+                                                                          capsys):
+    """A SIGTERM whose exception is swallowed where it landed (inside a __del__ or a ctypes
+    callback: llvmlite's while numba compiles, seen with a cold cache) still ends the start-up
+    before the session runs, without a traceback printed: nothing is enabled, no summary is
+    written, the exit is the start-up interrupt's; the next run in the process starts clean."""
+    from ailc_hw import cli
+
+    real = cli._prepare
+
+    landed = []
+
+    class Finaliser:
+        def __del__(self):  # the handler's KeyboardInterrupt is dropped here by Python
+            landed.append(True)
+            cli._startup_signal(signal.SIGTERM, None)
+
+    def prepare(args):
+        Finaliser()
+        return real(args)  # runs: the interrupt did not get out of the __del__
+
+    monkeypatch.setattr(cli, "_prepare", prepare)
+    out = tmp_path / "run"
+    assert cli.main(["run", "--iterations", "1", "--duration", "0.2", "--quiet", "--no-log",
+                     "--out", str(out)]) == 130
+    err = capsys.readouterr().err
+    assert landed and "nothing was enabled" in err
+    assert "Traceback" not in err and "Exception ignored" not in err  # no noise on the way
+    assert not (out / "summary.json").exists()
+    monkeypatch.setattr(cli, "_prepare", real)  # the next run starts with no signal pending
+    assert cli.main(["run", "--iterations", "1", "--duration", "0.2", "--quiet", "--no-log",
+                     "--out", str(tmp_path / "again")]) == 0
