@@ -123,3 +123,25 @@ def test_cli_help_explains_every_option(capsys):
     text = capsys.readouterr().out
     for opt in ("--backend", "--config", "--iterations", "--tau-f", "--out", "--pacing", "--quiet"):
         assert opt in text
+
+
+def test_a_run_uses_one_blas_thread_unless_the_user_chose(tmp_path):
+    """The package sets BLAS to one thread where it is imported before numpy (the CLI and its
+    spawned workers): two processes' OpenBLAS threads spinning against each other made a 3x3
+    expm take 3.3 s instead of 0.1 s in a sweep's pool. A user's own setting is kept."""
+    import os
+    import subprocess
+    import sys
+
+    code = ("import ailc_hw, numpy, scipy.linalg, threadpoolctl; print(max(i['num_threads'] "
+            "for i in threadpoolctl.threadpool_info() if i['user_api'] == 'blas'))")
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+
+    def threads(**extra):
+        done = subprocess.run([sys.executable, "-c", code], env={**env, **extra},
+                              capture_output=True, text=True, timeout=120, check=True)
+        return int(done.stdout.strip())
+
+    assert threads() == 1
+    assert threads(OPENBLAS_NUM_THREADS="2") == min(2, os.cpu_count())
