@@ -336,18 +336,59 @@ def test_old_json_logs_are_still_read(tmp_path):
     assert np.allclose(js["qbar"], rows[:, lay.qbar], rtol=1e-6) and np.all(js["theta"] == 0.25)
 
 
-def test_logs_of_the_first_binary_layout_are_still_read():
-    """tests/data/trial_protobuf_v1.mcap was written by the writer before the fixed-width layout
-    (varint slot, zigzag lateness, the mcap package's writer); the arrays beside it were read back
-    by the reader of that time. It reads the same through the schema it carries."""
+def _first_binary_layout():
+    """The message class and FileDescriptorSet of the first binary layout (version 1): the same
+    fields, the slot a varint (uint32), the lateness zigzag (sint64)."""
+    from google.protobuf import descriptor_pb2, descriptor_pool, message_factory
+
+    F = descriptor_pb2.FieldDescriptorProto
+    f = descriptor_pb2.FileDescriptorProto(name="ailc_hw/joint_state.proto", package="ailc_hw",
+                                           syntax="proto3")
+    m = f.message_type.add(name="JointState")
+    for number, (name, kind, label) in enumerate((
+            ("slot", F.TYPE_UINT32, F.LABEL_OPTIONAL), ("t", F.TYPE_DOUBLE, F.LABEL_OPTIONAL),
+            ("lateness_ns", F.TYPE_SINT64, F.LABEL_OPTIONAL),
+            *((name, F.TYPE_FLOAT, F.LABEL_REPEATED) for name in ("q", "q_d", "nu", "tau"))), 1):
+        m.field.add(name=name, number=number, type=kind, label=label)
+    pool = descriptor_pool.DescriptorPool()
+    pool.Add(f)
+    cls = message_factory.GetMessageClass(pool.FindMessageTypeByName("ailc_hw.JointState"))
+    return cls, descriptor_pb2.FileDescriptorSet(file=[f]).SerializeToString()
+
+
+def test_logs_of_the_first_binary_layout_are_still_read(tmp_path):
+    """A trial file as the writer before the fixed-width layout wrote it (the mcap package's
+    writer, protobuf's own encoding of varint fields, zero fields left out) reads back through
+    the schema it carries: every value as written, in float32 where it was float32."""
+    from mcap.writer import CompressionType, Writer
+
     from ailc_hw.telemetry.mcap_log import read_trial
 
-    data = Path(__file__).with_name("data")
-    js = read_trial(data / "trial_protobuf_v1.mcap")["joint_states"]
-    expected = np.load(data / "trial_protobuf_v1_expected.npz")
-    assert js["count"] == 101
-    for key in expected.files:
-        assert np.array_equal(js[key], expected[key], equal_nan=True), key
+    cls, schema = _first_binary_layout()
+    rng = np.random.default_rng(5)
+    n = 120
+    values = {k: rng.normal(size=(n, 6)).astype(np.float32) for k in ("q", "q_d", "nu", "tau")}
+    lateness = rng.integers(-5000, 5000, n)
+    lateness[:3] = 0  # left out of the bytes, like slot 0
+    path = tmp_path / "trial_00.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f, compression=CompressionType.ZSTD)
+        w.start(profile="", library="ailc-hw (first binary layout)")
+        ch = w.register_channel("/joint_states", "protobuf",
+                                w.register_schema("ailc_hw.JointState", "protobuf", schema))
+        w.add_metadata("trial", {"units": "joint_si"})
+        for i in range(n):
+            data = cls(slot=i, t=i * 1e-3, lateness_ns=int(lateness[i]),
+                       **{k: v[i] for k, v in values.items()}).SerializeToString()
+            w.add_message(ch, 10**9 + i * 10**6, data, 10**9 + i * 10**6, i)
+        w.finish()
+    js = read_trial(path)["joint_states"]
+    assert js["count"] == n and np.array_equal(js["slot"], np.arange(n))
+    assert np.array_equal(js["t"], np.arange(n) * 1e-3)
+    assert np.array_equal(js["lateness_ns"], lateness)
+    for k, v in values.items():
+        assert np.array_equal(js[k], v.astype(float)), k
+    assert np.array_equal(js["qbar"], (js["q_d"] - js["q"]))  # joint_si: scale 1
 
 
 def test_the_fixed_layout_is_plain_protobuf_that_its_registered_schema_decodes(logged_run):
