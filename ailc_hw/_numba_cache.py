@@ -57,6 +57,27 @@ def cache_dir(kind: str) -> Path:
     return _writable_base(kind)
 
 
+def keyed_path(kind: str, key: dict, suffix: str) -> Path:
+    """The cache file of KIND for everything in ``key`` plus the project's sources (any edit
+    gives a fresh key)."""
+    import json
+
+    digest = hashlib.sha256(json.dumps({"sources": source_hash(), **key},
+                                       sort_keys=True).encode()).hexdigest()
+    return cache_dir(kind) / f"{digest[:32]}{suffix}"
+
+
+def store(path: Path, write) -> None:
+    """write(tmp) then rename it onto path (atomic: a parallel run never reads half a file); a
+    full or read-only cache only costs the next run its time."""
+    tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp{path.suffix}")
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except OSError:
+        tmp.unlink(missing_ok=True)
+
+
 def configure_numba_cache() -> None:
     if "NUMBA_CACHE_DIR" in os.environ:
         return

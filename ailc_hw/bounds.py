@@ -93,28 +93,19 @@ def cached_bounds(robot: Robot, ref: JointReference, exp: ExperimentConfig,
     everything they depend on: the project's sources, the robot and the whole experiment (the
     reference is made from both), numpy's version. A file that does not read back is computed
     again; floats go through JSON exactly (repr)."""
-    import hashlib
     import json
-    import os
 
-    from ._numba_cache import cache_dir, source_hash
+    from ._numba_cache import keyed_path, store
 
-    key = hashlib.sha256(json.dumps({
-        "sources": source_hash(), "robot": robot.config.model_dump(mode="json"),
-        "experiment": exp.model_dump(mode="json"), "numpy": np.__version__},
-        sort_keys=True).encode())
-    path = cache_dir("bounds") / f"{key.hexdigest()[:32]}.json"
+    path = keyed_path("bounds", {"robot": robot.config.model_dump(mode="json"),
+                                 "experiment": exp.model_dump(mode="json"),
+                                 "numpy": np.__version__}, ".json")
     try:
         return PaperBounds(**json.loads(path.read_text()))
     except (OSError, ValueError, TypeError):
         pass  # not cached yet, or unreadable: compute it
     bounds = paper_bounds(robot, ref, exp, units)
-    tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp")
-    try:
-        tmp.write_text(json.dumps(bounds.as_dict()))
-        os.replace(tmp, path)  # atomic: a parallel run never reads half a file
-    except OSError:
-        tmp.unlink(missing_ok=True)  # a full or read-only cache costs the next run time only
+    store(path, lambda tmp: tmp.write_text(json.dumps(bounds.as_dict())))
     return bounds
 
 

@@ -122,18 +122,13 @@ def cached(robot: Robot, cfg: ReferenceConfig, dt: float, duration: float) -> Jo
     project's sources (any edit gives a fresh key), the robot and reference sections, dt, the
     duration and numpy's version. A cached reference is checked again (check() is cheap), so it is
     refused exactly as a fresh one; an unreadable file is generated again."""
-    import hashlib
-    import json
-    import os
     import zipfile
 
-    from ._numba_cache import cache_dir, source_hash
+    from ._numba_cache import keyed_path, store
 
-    key = hashlib.sha256(json.dumps({
-        "sources": source_hash(), "robot": robot.config.model_dump(mode="json"),
-        "reference": cfg.model_dump(mode="json"), "dt": repr(float(dt)),
-        "duration": repr(float(duration)), "numpy": np.__version__}, sort_keys=True).encode())
-    path = cache_dir("reference") / f"{key.hexdigest()[:32]}.npz"
+    path = keyed_path("reference", {
+        "robot": robot.config.model_dump(mode="json"), "reference": cfg.model_dump(mode="json"),
+        "dt": repr(float(dt)), "duration": repr(float(duration)), "numpy": np.__version__}, ".npz")
     try:
         with np.load(path) as z:
             ref = JointReference(z["t"], z["q"], z["qd"], z["qdd"], z["x"], z["rotation"],
@@ -143,13 +138,9 @@ def cached(robot: Robot, cfg: ReferenceConfig, dt: float, duration: float) -> Jo
     except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile):
         pass  # not cached yet, or unreadable: generate it
     ref = generate(robot, cfg, dt, duration)
-    tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npz")
-    try:
-        np.savez(tmp, t=ref.t, q=ref.q, qd=ref.qd, qdd=ref.qdd, x=ref.x, rotation=ref.rotation,
-                 smin=ref.min_singular_value, margin=ref.min_limit_margin_rad)
-        os.replace(tmp, path)  # atomic: a parallel run never reads half a file
-    except OSError:
-        tmp.unlink(missing_ok=True)  # a full or read-only cache costs the next run time only
+    store(path, lambda tmp: np.savez(tmp, t=ref.t, q=ref.q, qd=ref.qd, qdd=ref.qdd, x=ref.x,
+                                     rotation=ref.rotation, smin=ref.min_singular_value,
+                                     margin=ref.min_limit_margin_rad))
     return ref
 
 
