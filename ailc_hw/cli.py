@@ -12,7 +12,7 @@ import sys
 from pathlib import Path
 
 from .cli_parser import DEFAULT_BUDGET_MB, SUBCOMMANDS, backend_options, build_parser
-from .config.base import ConfigError
+from .errors import ConfigError
 from .preflight import (check_backend_fits, check_memory, check_outputs,  # noqa: F401 (tests)
                         confirm_enable)
 
@@ -160,7 +160,8 @@ def cmd_calibrate(args, out) -> int:
 
 
 def cmd_run(args, out) -> int:
-    from .report import LiveReport, print_comparison, print_set_table
+    from .parallel_sets import why_serial
+    from .report import LiveReport, SideBySideReport, print_comparison, print_set_table
     from .session import Session
 
     from ._numba_cache import cache_is_warm
@@ -211,9 +212,16 @@ def cmd_run(args, out) -> int:
         backend.release()
         out.print("not confirmed: nothing was enabled")
         return 5
-    live = LiveReport(out, quiet=args.quiet, trials_per_set=exp.iterations)
+    serial_why = "--parallel-sets off" if args.parallel_sets == "off" else why_serial(
+        exp, backend, pacing, sets, bool(args.dashboard or args.rrd))
+    live = (LiveReport if serial_why else SideBySideReport)(out, quiet=args.quiet,
+                                                            trials_per_set=exp.iterations)
+    lanes = []  # (backend, log writer) of each set after the first, side by side
     telemetry = web = None
-    try:  # from the writer's spawn on, every way out stops it and releases the backend
+    try:  # from the writer's spawn on, every way out stops it and releases the backends
+        for _ in sets[1:] if serial_why is None else ():
+            lanes.append((build(args.backend, exp, robot, out_dir, args.pacing,
+                                backend_options(args, args.backend)), None))
         if not args.no_log or args.dashboard or args.rrd:
             from .telemetry.process import Telemetry
 
@@ -224,6 +232,8 @@ def cmd_run(args, out) -> int:
                         "rrd": str(args.rrd) if args.rrd else None, "serve": bool(args.dashboard),
                         "port": args.dashboard_port, "reference_xyz": ref.x[::20].tolist()}
             telemetry = Telemetry(out_dir, ref.q.shape[0], robot.n, dash)
+            for i, (b, _) in enumerate(lanes):
+                lanes[i] = (b, Telemetry(out_dir, ref.q.shape[0], robot.n, None))
             if telemetry.dashboard_uri:
                 out.print(f"dashboard: rerun {telemetry.dashboard_uri}", soft_wrap=True)
             if args.dashboard == "web":
@@ -237,23 +247,28 @@ def cmd_run(args, out) -> int:
         session = Session(exp, robot, backend, ref, units, theta_star, out_dir, pacing=pacing,
                           clock=backend.loop_clock or HOST_CLOCK,
                           report=live, harden_realtime=pacing != "none", telemetry=telemetry,
-                          resume=state, log_optional=args.log_optional,
+                          resume=state, log_optional=args.log_optional, lanes=lanes,
                           extra_summary={"backend": args.backend, "config_file": str(args.config),
                                          "dry_run": bool(args.dry_run), "bounds": bounds.as_dict(),
+                                         "sets_run": serial_why and f"one after the other: "
+                                         f"{serial_why}" or "side by side",
                                          **({"definition_changed_on_resume": changed} if changed
                                             else {})})
         out.print(f"ailc-hw: {args.config.name}, {len(sets)} set(s) x {exp.iterations} trials x "
                   f"{exp.trial_duration_s:g} s at {exp.rate_hz:g} Hz, theta* = {theta_star:.4g} "
-                  f"({exp.units}), backend {args.backend}, out {out_dir}")
+                  f"({exp.units}), backend {args.backend}, out {out_dir}"
+                  + (f", {len(sets)} sets side by side" if lanes else ""))
         _raise_if_signalled()  # the session's own handlers take over from here
         summary = session.run(sets)
     finally:
         live.close()
-        if telemetry is not None and not telemetry.stopped:
-            telemetry.stop()
+        for t in [telemetry] + [t for _, t in lanes]:
+            if t is not None and not t.stopped:
+                t.stop()
         if web is not None:
             web.stop()
-        backend.release()
+        for b in [backend] + [b for b, _ in lanes]:
+            b.release()
     for s in summary["sets"]:
         print_set_table(out, s)
     if len(summary["sets"]) > 1:

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from .config.base import ConfigError
+from .errors import ConfigError
 
 DEFAULT_BUDGET_MB = 4096
 SUBCOMMANDS = ("run", "bounds", "calibrate", "replay", "report", "sweep", "config-doc")
@@ -122,6 +122,12 @@ def build_parser() -> argparse.ArgumentParser:
                      "deadlines, sleep then spin (the default, and the only choice, for a real "
                      "CAN bridge); hardware: the device's clock paces the loop through its read "
                      "(the sim then emulates a board clock). Each backend declares which it allows")
+    run.add_argument("--parallel-sets", choices=["auto", "off"], default="auto",
+                     dest="parallel_sets",
+                     help="auto (default): a simulator's sets run side by side, one thread each, "
+                     "when the loop is unpaced, every trial is placed (reset exact or perturbed), "
+                     "nothing is injected, no dashboard is live and there are 2+ cores; the "
+                     "results are the same as one after the other. off: always one after the other")
     run.add_argument("--allow-changed-definition", action="store_true",
                      help="with --resume: go on although the run's experiment.yaml or robot.yaml "
                      "changed since it began (the changed keys are recorded in the summary)")

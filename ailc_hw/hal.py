@@ -55,6 +55,9 @@ class Backend(ABC):
     pacing_note: str = ""
     #: set_state() can put the arm anywhere (the exact and perturbed resets of a simulator)
     can_place: bool = False
+    #: another instance built alike may run another set at the same time, and the two gain from
+    #: it (ailc_hw.parallel_sets)
+    sets_side_by_side: bool = False
     #: calibrate() records encoder zero offsets (`ailc-hw calibrate`)
     calibratable: bool = False
     #: the clock the loop keeps time by; None = the host's. An emulated device on a virtual clock
@@ -82,6 +85,10 @@ class Backend(ABC):
     # --- hooks with default bodies ------------------------------------------------------------------
     def warm_up(self) -> None:
         """Load whatever the first cycle touches (compiled code, buffers) before any grid starts."""
+
+    def start_set(self, index: int) -> None:
+        """Set `index` (its place in the experiment) begins: a simulator restarts its clock and
+        takes that set's random streams, so each set is the same experiment alone or beside others."""
 
     def start_trial(self, k: int, cycles: int) -> None:
         """Trial k of `cycles` cycles is about to be enabled (a simulator's noise and faults)."""
@@ -268,6 +275,9 @@ class ReadonlyBackend(Backend):
 
     def warm_up(self) -> None:
         self.inner.warm_up()
+
+    def start_set(self, index: int) -> None:
+        self.inner.start_set(index)
 
     def start_trial(self, k: int, cycles: int) -> None:
         self.inner.start_trial(k, cycles)

@@ -87,6 +87,17 @@ def index_on_disk(run_dir: Path) -> list[dict]:
     return out
 
 
+def write_index(run_dir: Path, index: list[dict], entry: dict, set_order: list[str]) -> None:
+    """index.json with `entry` in `index` (in place; a rerun's entry replaces the earlier one),
+    in set order then k: the same file whether the sets ran one after the other or side by side."""
+    def place(e):
+        return (set_order.index(e["set"]) if e["set"] in set_order else len(set_order), e["k"])
+
+    index[:] = sorted([e for e in index if (e["set"], e["k"]) != (entry["set"], entry["k"])]
+                      + [entry], key=place)
+    atomic_write_json(Path(run_dir) / "index.json", {"trials": index})
+
+
 def sha256_file(path: Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 

@@ -8,7 +8,7 @@ import os
 import sys
 from pathlib import Path
 
-from .config.base import ConfigError
+from .errors import ConfigError
 
 
 def check_outputs(args) -> None:

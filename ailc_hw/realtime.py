@@ -8,6 +8,7 @@ import ctypes
 import ctypes.util
 import gc
 import os
+import threading
 
 MCL_CURRENT, MCL_FUTURE = 1, 2
 PR_SET_TIMERSLACK = 29
@@ -63,22 +64,33 @@ def scheduler_name() -> str:
             getattr(os, "SCHED_OTHER", -3): "SCHED_OTHER"}.get(policy, str(policy))
 
 
+_GC_HOLDERS = [0, True]  # trials inside gc_frozen now (sets side by side), gc state before
+_GC_LOCK = threading.Lock()
+
+
 @contextlib.contextmanager
 def gc_frozen(enabled: bool = True, collect: bool = True):
     """No collection inside a trial: collect (unless told not to) and freeze before, re-enable
     after. Without the collection the freeze costs nothing, and the trial still never pauses for
-    the collector (a full pass over a large process can take longer than a heartbeat period)."""
+    the collector (a full pass over a large process can take longer than a heartbeat period).
+    Trials on several threads (sets side by side): the first in freezes, the last out thaws."""
     if not enabled:
         yield
         return
-    was_enabled = gc.isenabled()
-    if collect:
-        gc.collect()
-    gc.freeze()
-    gc.disable()
+    with _GC_LOCK:
+        if _GC_HOLDERS[0] == 0:
+            _GC_HOLDERS[1] = gc.isenabled()
+            if collect:
+                gc.collect()
+            gc.freeze()
+            gc.disable()
+        _GC_HOLDERS[0] += 1
     try:
         yield
     finally:
-        gc.unfreeze()
-        if was_enabled:
-            gc.enable()
+        with _GC_LOCK:
+            _GC_HOLDERS[0] -= 1
+            if _GC_HOLDERS[0] == 0:
+                gc.unfreeze()
+                if _GC_HOLDERS[1]:
+                    gc.enable()

@@ -98,6 +98,53 @@ class LiveReport:
                 f"({r['wall_s']:.2f} s)")
 
 
+class SideBySideReport(LiveReport):
+    """LiveReport for sets running side by side (ailc_hw.parallel_sets): called from their
+    threads, so one call at a time; one bar per set on a terminal, no bar inside a trial, and each
+    finished trial's line names its set."""
+
+    def __init__(self, console, quiet: bool = False, trials_per_set: int | None = None):
+        super().__init__(console, quiet, trials_per_set)
+        self._lock = threading.Lock()
+        self._tasks: dict[str, int] = {}
+
+    def __call__(self, kind: str, **kw) -> None:
+        if self.quiet or kind == "trial":
+            return
+        with self._lock:
+            name = kw.get("set")
+            if kind == "set":
+                self.console.print(f"set {name}: tau_b = {kw['tau_b']:g} s, tau_f = {kw['tau_f']:g} "
+                                   "s (side by side)")
+                self._set_bar(name)
+                return
+            if kind in ("iteration", "trip") and name in self._tasks:
+                self.progress.advance(self._tasks[name])
+                self.progress.refresh()
+            if kind == "iteration":
+                r = kw["record"]
+                self.console.print(f"  {name} k={r['k']:>3}  e_sum={r['e_sum']:.5f} rad  "
+                                   f"sup|w|={r['sup_w']:.4f}  law={r['law']:<2}  "
+                                   f"({r['wall_s']:.2f} s)")
+            elif kind == "trip":
+                self.console.print(f"  {name} k={kw['k']:>3}  [red]{kw['trip']}[/]")
+            elif kind == "log_lost":
+                self.console.print(f"  [yellow]warning:[/] {kw['text']}; going on without logs")
+
+    def _set_bar(self, name: str) -> None:
+        if self.progress is None:
+            from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn
+
+            if not self.console.is_terminal or not self.trials_per_set:
+                return
+            self.progress = Progress(TextColumn("{task.description}"), BarColumn(),
+                                     MofNCompleteColumn(), console=self.console, transient=True,
+                                     auto_refresh=False)
+            self.progress.start()
+        self._tasks[name] = self.progress.add_task(f"set {name}", total=self.trials_per_set)
+        self.progress.refresh()
+
+
 def print_set_table(console, s: dict) -> None:
     law = s.get("law", "paper")
     ff = any("u_ff_max" in r for r in s["iterations"])  # a feed-forward law: its signal's size

@@ -22,14 +22,14 @@ from pathlib import Path
 
 import numpy as np
 
-from . import laws, learning
+from . import laws, learning, parallel_sets
 from .clock import HOST_CLOCK
 from .config.experiment import ExperimentConfig, TrialSet
 from .estimators import dirty_derivative_offline, smoother_derivative
 from .hal import HALState
 from .loop import DeadlinePolicy, TrialTiming, run_blocks, run_cycles
 from .measures import e_sum, reset_condition
-from .persist import atomic_write_json, index_on_disk, save_arrays, save_learned
+from .persist import atomic_write_json, index_on_disk, save_arrays, save_learned, write_index
 from .provenance import git_revision, version
 from .telemetry.trial_log import end_of_trial_payload
 from .realtime import gc_frozen, harden, scheduler_name
@@ -41,8 +41,10 @@ from .safety import (TRIP_BACKEND, TRIP_READ_TIMEOUT, TRIP_SETTLE_TIMEOUT, TRIP_
 from .trial import TrialController, fill_skipped
 from .units import ControllerUnits
 
-from .session_types import (STOP_LOG_LOST, Interrupted, LogLost, ResetConditionError,  # noqa: F401
-                            SetResult, TripError)
+from .session_exits import (close_backend, install_signal_handlers, restore_signal_handlers,
+                            stop_writers)
+from .session_types import (STOP_LOG_LOST, STOP_SIBLING, Interrupted, LogLost,  # noqa: F401
+                            ResetConditionError, SetResult, SiblingStopped, TripError)
 
 log = logging.getLogger("ailc_hw.session")
 
@@ -54,7 +56,7 @@ class Session:
                  units: ControllerUnits, theta_star: float, out_dir: Path, pacing: str = "none",
                  report=None, extra_summary: dict | None = None, harden_realtime: bool = False,
                  telemetry=None, clock=HOST_CLOCK, resume: dict | None = None,
-                 log_optional: bool = False):
+                 log_optional: bool = False, lanes: list | None = None):
         self.exp, self.robot, self.backend, self.ref, self.units = exp, robot, backend, ref, units
         self.theta_star = float(theta_star)
         self.out_dir = Path(out_dir)
@@ -75,11 +77,16 @@ class Session:
                                                  robot.config.safety.read_timeout_ms)
         self.supervisor = Supervisor(robot, self.dt)
         self.move = ReturnMove(robot, exp.reset, self.supervisor, self.dt)
-        self._rng = np.random.default_rng(exp.reset.seed)
+        self._rng = np.random.default_rng(exp.reset.seed)  # the first move's start (mode move)
+        self._set_index = 0
+        self._lock = threading.Lock()  # summary.json and index.json: sets may run side by side
+        self.lanes = lanes or []  # (backend, telemetry) for the sets after the first, side by side
+        self.lanes_final: list[dict] = []
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self._check_reset_feasible()
         self.log_optional = log_optional
         self.log_lost: str | None = None
+        self._log_lost_why: list[str] = []  # shared with the sets side by side: whose writer died
         self.attach_telemetry(telemetry)
         self.resume = resume or {}  # set name -> ailc_hw.resume.SetState: go on from there
         self.index: list[dict] = []
@@ -100,17 +107,20 @@ class Session:
 
     # --- persistence --------------------------------------------------------------------------------
     def summary(self) -> dict:
+        parallel = {"parallel_sets": {"lanes": 1 + len(self.lanes),
+                                      "backends_final": self.lanes_final}} if self.lanes else {}
         return {"ended": self.ended, "end_cause": self.end_cause, "theta_star": self.theta_star,
                 "units": self.exp.units, "dt": self.dt, "pacing": self.pacing,
                 "realtime": self.realtime_messages, "backend_final": self.backend_final,
                 "telemetry": self.telemetry_report,
                 "resumed_from": {name: st.k_next for name, st in self.resume.items()} or None,
                 "sets": [s.as_dict() for s in self.sets],
-                **self.summary_extra, "config": self.exp.model_dump()}
+                **parallel, **self.summary_extra, "config": self.exp.model_dump()}
 
     def write_summary(self, final: bool = False) -> None:
         """Between trials compact (the same content, 10 ms a write less), indented at the end."""
-        atomic_write_json(self.out_dir / "summary.json", self.summary(), compact=not final)
+        with self._lock:
+            atomic_write_json(self.out_dir / "summary.json", self.summary(), compact=not final)
 
     # --- between trials -----------------------------------------------------------------------------
     def attach_telemetry(self, telemetry) -> None:
@@ -122,11 +132,14 @@ class Session:
 
     def _on_log_lost(self) -> None:
         if not self.log_optional:
+            self._log_lost_why.append(self._telemetry.died)
             self.stop[0] = STOP_LOG_LOST  # the loop ends the trial within one cycle
 
     def _check_stop(self) -> None:
         if self.stop[0] == STOP_LOG_LOST:
-            raise LogLost(self._telemetry.died)
+            raise LogLost(self._log_lost_why[0] if self._log_lost_why else self._telemetry.died)
+        if self.stop[0] == STOP_SIBLING:
+            raise SiblingStopped()
         if self.stop[0]:
             raise Interrupted(int(self.stop[0]))
         if self.telemetry is not None and self.telemetry.died:  # with log_optional: go on
@@ -141,8 +154,10 @@ class Session:
         qd0 = self.ref.qd[0].copy()
         r = self.exp.reset
         if r.mode == "perturbed" and r.perturbation_rad > 0:
-            d = self._rng.normal(size=q0.shape)
-            q0 += d / np.linalg.norm(d) * r.perturbation_rad * self._rng.uniform() ** (1 / q0.size)
+            # drawn from (seed, set, k) alone: the same start alone, resumed or beside other sets
+            rng = np.random.default_rng([r.seed, self._set_index, k])
+            d = rng.normal(size=q0.shape)
+            q0 += d / np.linalg.norm(d) * r.perturbation_rad * rng.uniform() ** (1 / q0.size)
         if not self.backend.can_place:
             raise ResetConditionError(f"reset.mode = {r.mode} needs a simulator; use reset.mode = "
                                       "move on this backend")
@@ -191,10 +206,10 @@ class Session:
         self.telemetry.end_trial(end_of_trial_payload(
             tset.name, k, law, law_switched, theta, w_prev, self.dt, timing, trip,
             None if trip is not None else e_sum(self.ref.q - fill_skipped(ctl.q_log, timing.ran))))
-        self.index = [e for e in self.index if (e["set"], e["k"]) != (tset.name, k)]  # a rerun
-        self.index.append({"set": tset.name, "k": k, "tau_b": tset.tau_b_s, "tau_f": tset.tau_f_s,
-                           "file": str(trial_file.relative_to(self.out_dir))})
-        atomic_write_json(self.out_dir / "index.json", {"trials": self.index})
+        entry = {"set": tset.name, "k": k, "tau_b": tset.tau_b_s, "tau_f": tset.tau_f_s,
+                 "file": str(trial_file.relative_to(self.out_dir))}
+        with self._lock:  # the sets side by side share the list and the file
+            write_index(self.out_dir, self.index, entry, [s.name for s in self.exp.sets])
 
     def _backend_counters(self) -> dict:
         return self.backend.counter_snapshot()
@@ -277,6 +292,9 @@ class Session:
         c = exp.controller
         res = SetResult(tset.name, tset.tau_b_s, tset.tau_f_s, tset.law)
         self.sets.append(res)
+        names = [s.name for s in exp.sets]
+        self._set_index = names.index(tset.name) if tset.name in names else len(self.sets) - 1
+        self.backend.start_set(self._set_index)
         set_dir = self.out_dir / tset.name
         set_dir.mkdir(parents=True, exist_ok=True)
         ctl = TrialController(self.ref.q, self.ref.qd, self.units, c.kp, c.kd, c.sigma,
@@ -356,7 +374,7 @@ class Session:
         handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(message)s"))
         log.addHandler(handler)
         log.setLevel(logging.INFO)
-        old_handlers = self._install_signal_handlers()
+        old_handlers = install_signal_handlers(self.stop)
         try:
             if self.harden_realtime:
                 self.realtime_messages = harden(self.exp.realtime)
@@ -372,9 +390,12 @@ class Session:
                 q0 = self.ref.q[0] + self._rng.uniform(-1, 1, self.robot.n) * \
                     self.exp.reset.perturbation_rad
                 self.backend.set_state(q0, np.zeros(self.robot.n))
-            for tset in sets or self.exp.sets:
-                self.report("set", set=tset.name, tau_b=tset.tau_b_s, tau_f=tset.tau_f_s)
-                self.run_set(tset)
+            if self.lanes:
+                parallel_sets.run_side_by_side(self, list(sets or self.exp.sets))
+            else:
+                for tset in sets or self.exp.sets:
+                    self.report("set", set=tset.name, tau_b=tset.tau_b_s, tau_f=tset.tau_f_s)
+                    self.run_set(tset)
             self.ended = "completed"
         except TripError as exc:
             self._record_end(str(exc.trip), exc.trip.as_dict())
@@ -391,52 +412,21 @@ class Session:
                                                               "type": type(exc).__name__})
             raise
         finally:
-            self.backend_final = self._close_backend()
-            if self._telemetry is not None:
-                files = self._telemetry.stop()
-                self.telemetry_report = {"files": len(files), "overflow": self._telemetry.overflow,
-                                         "writer_died": self._telemetry.died,
-                                         "bytes": [f[3] for f in files],
-                                         "messages": [f[2] for f in files]}
-            self._restore_signal_handlers(old_handlers)
+            self.backend_final = close_backend(self.backend)
+            self.lanes_final = [close_backend(b) for b, _ in self.lanes]
+            writers = [self._telemetry] + [t for _, t in self.lanes]
+            self.telemetry_report = stop_writers([w for w in writers if w is not None])
+            restore_signal_handlers(old_handlers)
             log.info("session end: %s; backend closed with zero torque", self.ended)
             self.write_summary(final=True)
             log.removeHandler(handler)
             handler.close()
         return self.summary()
 
-    def _close_backend(self) -> dict:
-        """Close (zero torque, disabled, released); a device that fails to close is recorded, and
-        summary.json is still written."""
-        final = {}
-        try:
-            self.backend.close()
-        except Exception as exc:  # noqa: BLE001 - the state is CLOSED regardless (hal.close)
-            final["close_error"] = f"{type(exc).__name__}: {exc}"
-            log.error("backend close failed: %s", final["close_error"])
-        final.update(state=self.backend.state.value,
-                     last_command=self.backend.last_command.tolist())
-        return final
-
     def _record_end(self, text: str, cause: dict) -> None:
         self.ended = text
         self.end_cause = cause
-        if self.sets and self.sets[-1].ended == "running":
-            self.sets[-1].ended = text
+        for s in self.sets:  # serially only the last; side by side any
+            if s.ended == "running":
+                s.ended = text
         log.error("session ends: %s", text)
-
-    def _install_signal_handlers(self):
-        if threading.current_thread() is not threading.main_thread():
-            return None
-
-        def on_signal(signum, frame):  # the loop sees the flag within one cycle
-            self.stop[0] = signum
-
-        # SIGHUP (terminal closed, ssh dropped) takes the same clean path as SIGTERM
-        return {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM,
-                                                          signal.SIGHUP)}
-
-    @staticmethod
-    def _restore_signal_handlers(old) -> None:
-        for s, h in (old or {}).items():
-            signal.signal(s, h)

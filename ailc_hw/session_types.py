@@ -28,7 +28,12 @@ class LogLost(Exception):
     """The telemetry writer died and the run was not told to go on without logs."""
 
 
+class SiblingStopped(Exception):
+    """Another set running beside this one ended the session (ailc_hw.parallel_sets)."""
+
+
 STOP_LOG_LOST = 1 << 20  # in Session.stop: not a signal number
+STOP_SIBLING = 1 << 21  # in Session.stop: a set beside this one ended the session
 
 
 @dataclass

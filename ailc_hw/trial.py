@@ -10,7 +10,8 @@ from numba import njit
 from .control import torque_into
 from .estimators import dirty_derivative_step, filter_coefficients
 from .safety import Supervisor, supervise
-from .telemetry.ring import n_cols, push_row
+from .telemetry.ring import n_cols
+from .telemetry.ring_push import push_row
 from .units import ControllerUnits
 
 

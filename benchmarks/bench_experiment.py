@@ -1,8 +1,9 @@
 """Issue 3 benchmark: the default `ailc-hw --backend sim` (2 sets x 20 trials x 20 s at 1 kHz =
-800 simulated seconds), in-process and as the README's command, with the simulator's compiled
-blocks (the default unpaced) and with every cycle through the HAL (--sim-stepping cycles, the path
-hardware runs), side by side; the plant integration alone as the floor; the per-cycle cost split;
-the learning update time. Run: python benchmarks/bench_experiment.py"""
+800 simulated seconds), in-process and as the README's command, measured in one run: the default
+(the simulator's compiled blocks, the two sets side by side on two threads), the sets one after
+the other (--parallel-sets off), and every cycle through the HAL (--sim-stepping cycles, the path
+hardware runs); the plant integration alone as the floor; the per-cycle cost split; the learning
+update time. Run: python benchmarks/bench_experiment.py"""
 
 from __future__ import annotations
 
@@ -88,27 +89,33 @@ def main() -> None:
             # compile / warm numba's cache and the reference's (the default 20 s trial) first
             cli(["run", "--backend", "sim", "--iterations", "1", "--quiet", "--out",
                  str(d / "warm")])
-        runs = {"blocks": _in_process(cli, d), "cycles": _in_process(cli, d, "--sim-stepping",
-                                                                       "cycles")}
-        commands = {"blocks": _as_command(d), "cycles": _as_command(d, "--sim-stepping", "cycles"),
-                    "blocks, --no-log": _as_command(d, "--no-log")}
-    s = runs["blocks"][1]
+        modes = {"side by side": (), "one after the other": ("--parallel-sets", "off"),
+                 "cycles": ("--sim-stepping", "cycles")}
+        runs = {name: _in_process(cli, d, *extra) for name, extra in modes.items()}
+        commands = {name: _as_command(d, *extra) for name, extra in modes.items()}
+        commands["side by side, --no-log"] = _as_command(d, "--no-log")
+    s = runs["one after the other"][1]
     its = [r for st in s["sets"] for r in st["iterations"]]
     slots = sum(r["cycles"] for r in its)
     simulated = slots * s["dt"]
     plant = _plant_only(slots)
     print(f"default run, {simulated:.0f} simulated s ({slots} cycles), logs on; same session:")
-    print("  stepping   in-process wall   trials alone   as a command (imports included)")
+    print("  mode (blocks unless cycles)   in-process wall   sum of trial walls   as a command "
+          "(imports included)")
     for name, (wall, summary) in runs.items():
         trial_wall = _split(summary)[0]
-        print(f"  {name:8s}   {wall:6.2f} s {simulated / wall:5.1f}x   {trial_wall:6.2f} s   "
+        print(f"  {name:27s}   {wall:6.2f} s {simulated / wall:5.1f}x   {trial_wall:6.2f} s   "
               f"{commands[name]:6.2f} s = {simulated / commands[name]:5.1f}x real time")
-    print(f"  blocks, --no-log as a command: {commands['blocks, --no-log']:.2f} s")
+    print(f"  side by side, --no-log as a command: {commands['side by side, --no-log']:.2f} s = "
+          f"{simulated / commands['side by side, --no-log']:.1f}x")
+    print(f"  side by side / one after the other, as commands: "
+          f"{commands['one after the other'] / commands['side by side']:.2f}x faster")
     print(f"plant integration alone (the same {slots} RK4 steps in one compiled loop): "
-          f"{plant:.2f} s; blocks' trials / plant alone = {_split(s)[0] / plant:.2f}, "
-          f"whole command / plant alone = {commands['blocks'] / plant:.2f}")
-    print("per-cycle cost, median over trials of the per-trial p50 [us]:   blocks   cycles")
-    split = {name: _split(summary) for name, (_, summary) in runs.items()}
+          f"{plant:.2f} s; one after the other, the trials / plant alone = {_split(s)[0] / plant:.2f}"
+          f"; the default command / plant alone = {commands['side by side'] / plant:.2f}")
+    print("per-cycle cost, one set at a time, median over trials of the per-trial p50 [us]:   "
+          "blocks   cycles")
+    split = {"blocks": _split(s), "cycles": _split(runs["cycles"][1])}
     labels = ("plant step (write: saturation + RK4, 4 forward dynamics)",
               "encoder model (read)", "estimator + controller + supervisor (compute)")
     for k, label in enumerate(labels):

@@ -73,7 +73,7 @@ class SimBackend(Backend):
         self._period_ns = int(round(dt * 1e9))
         self._cpr = robot.counts_per_rev.astype(np.float64)
         self._dir = robot.encoder_direction.astype(np.float64)
-        self._rng = np.random.default_rng(plant.seed)
+        self._set_index = 0
         self._noise = np.zeros((1, n))
         self._quantise = bool(plant.encoder_quantisation)
         self._ext = np.zeros(n)
@@ -90,13 +90,30 @@ class SimBackend(Backend):
         self.x[:n] = q
         self.x[n:] = qd
 
+    @property
+    def sets_side_by_side(self) -> bool:
+        """Sets may run side by side on other instances, and gain from it: nothing here follows a
+        shared clock or a fault schedule (each instance's state is its own; the noise is seeded
+        per set and trial), and the trials run as compiled blocks that leave the GIL free (cycles
+        through the HAL would only take turns at it)."""
+        return (not self._wall and not self.faults.faults and self.stepping == "blocks"
+                and lockstep.AVAILABLE)
+
+    def start_set(self, index: int) -> None:
+        """Set `index` begins at plant time 0 (a disturbance's phase is the same in every set)."""
+        self._set_index = int(index)
+        self.periods = 0
+        self.t = 0.0
+
     def start_trial(self, k: int, cycles: int) -> None:
-        """Trial k begins: cycle count, the trial's measurement noise and faults."""
+        """Trial k begins: cycle count, the trial's measurement noise and faults. The noise is
+        drawn from (plant.seed, set, k) alone: the same whatever ran before (a resume, other sets)."""
         self.cycle = 0
         self.faults.start_trial(k)
         std = self.cfg.noise_std_rad
         if std > 0.0:
-            self._noise = self._rng.normal(0.0, std, (cycles, self.n_joints))
+            rng = np.random.default_rng([self.cfg.seed, self._set_index, k])
+            self._noise = rng.normal(0.0, std, (cycles, self.n_joints))
         else:
             self._noise = np.zeros((1, self.n_joints))
 

@@ -33,6 +33,9 @@ class SimulatedBridgeBackend(CanBridgeBackend):
         self.emulator.sim.read_encoders(self.emulator._q)
         self.emulator.placed()
 
+    def start_set(self, index: int) -> None:
+        self.emulator.sim.start_set(index)
+
     def start_trial(self, k: int, cycles: int) -> None:
         self.emulator.sim.start_trial(k, cycles)
 

@@ -32,6 +32,9 @@ class SimulatedQuanserBackend(QuanserHILBackend):
     def set_state(self, q, qd) -> None:
         self.board.plant.set_state(q, qd)
 
+    def start_set(self, index: int) -> None:
+        self.board.plant.start_set(index)
+
     def start_trial(self, k: int, cycles: int) -> None:
         self.board.plant.start_trial(k, cycles)
 

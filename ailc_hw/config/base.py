@@ -12,11 +12,9 @@ from typing import Annotated, Any, Literal, TypeVar
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError
 
+from ..errors import ConfigError  # noqa: F401 - defined there, raised and imported from here
+
 M = TypeVar("M", bound=BaseModel)
-
-
-class ConfigError(ValueError):
-    """A config file that cannot be used; raised before anything moves."""
 
 
 class Strict(BaseModel):

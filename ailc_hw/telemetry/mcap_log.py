@@ -87,8 +87,11 @@ class TrialLogWriter:
         # no message index: 16 uncompressed bytes per message (320 kB a 20 s trial) that a reader
         # needs only to seek inside a chunk; the chunk index stays (the spec makes both optional).
         # One compression thread: the control process has the other core.
-        options = MCAPWriteOptions(compression=MCAPCompression.Zstd, chunk_size=chunk_size,
-                                   emit_message_indexes=False, compression_threads=0)
+        # zstd level 1: 23 % less time a message than its default level 3 for 1 % more bytes
+        # (benchmarks/bench_log_writer.py)
+        options = MCAPWriteOptions(compression=MCAPCompression.Zstd, compression_level=1,
+                                   chunk_size=chunk_size, emit_message_indexes=False,
+                                   compression_threads=0)
         self.context = foxglove.Context()  # this file's channels only
         self.writer = foxglove.open_mcap(self.file, context=self.context, writer_options=options)
         self.binary = joint_encoding == "protobuf"
