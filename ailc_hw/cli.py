@@ -103,17 +103,17 @@ def cmd_replay(args, out) -> int:
 
 def _report(args, out) -> int:
     """The report of a run: the logs are read on two spawned processes (the end-of-trial messages
-    of every trial, then the cycles of the trials drawn) while this process imports matplotlib on
-    a thread (the main thread only waits on the pool meanwhile)."""
+    of every trial, then the cycles of the trials drawn) while this process imports matplotlib and
+    loads the run's robot on threads (the main thread only waits on the pool meanwhile)."""
     import multiprocessing as mp
-    import threading
-    from concurrent.futures import ProcessPoolExecutor
+    from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 
-    from .replay import (load_run, prefetch_joint_states, print_replay, start_drawn_reads,
-                         write_report)
+    from .replay import (load_run, prefetch_joint_states, print_replay, robot_of_run,
+                         start_drawn_reads, write_report)
 
-    plotting = threading.Thread(target=_import_matplotlib, daemon=True)
-    plotting.start()
+    threads = ThreadPoolExecutor(2)
+    plotting = threads.submit(_import_matplotlib)
+    robot = threads.submit(robot_of_run, args.path)
     with ProcessPoolExecutor(2, mp_context=mp.get_context("spawn")) as pool:
         started = start_drawn_reads(args.path, pool)
         trials = load_run(args.path, per_trial_only=True, pool=pool)
@@ -122,8 +122,13 @@ def _report(args, out) -> int:
             return 1
         prefetch_joint_states(trials, pool, started)
         print_replay(out, trials)
-        plotting.join()
-        md = write_report(trials, args.out or args.path / "report")
+        plotting.result()
+        try:
+            loaded = robot.result()
+        except Exception:  # noqa: BLE001 - e.g. a cut first file: write_report reads its own
+            loaded = None
+        md = write_report(trials, args.out or args.path / "report", robot=loaded, pool=pool)
+    threads.shutdown()
     out.print(f"report: {md}")
     return 0
 

@@ -10,6 +10,8 @@ from pathlib import Path
 import numpy as np
 
 from .measures import e_sum
+from mcap.reader import make_reader
+
 from .telemetry.mcap_log import TOPIC_JOINTS, TRIAL_TOPICS, read_trial, trial_files
 
 
@@ -136,11 +138,27 @@ def print_replay(console, trials: list[dict]) -> None:
 
 def robot_from_log(trial: dict):
     """The robot description attached to the log (not the one on disk today)."""
-    from .robot import load
-
     text = trial["attachments"].get("robot.yaml")
     if text is None:
         raise ValueError(f"{trial['path']}: no robot.yaml attachment")
+    return _robot_from_text(text)
+
+
+def robot_of_run(run_dir: Path):
+    """The robot attached to a run's first trial file (the one write_report draws with), read
+    through the file's attachment index alone: the report loads it on a thread (~0.9 s, numba's
+    kernels) while the logs are still being read."""
+    first = trial_files(run_dir)[0] if Path(run_dir).is_dir() else Path(run_dir)
+    with open(first, "rb") as f:
+        for a in make_reader(f).iter_attachments():
+            if a.name == "robot.yaml":
+                return _robot_from_text(bytes(a.data))
+    raise ValueError(f"{first}: no robot.yaml attachment")
+
+
+def _robot_from_text(text: bytes):
+    from .robot import load
+
     with tempfile.TemporaryDirectory(prefix="ailc-hw-") as tmp:  # removed when loaded
         path = Path(tmp) / "robot.yaml"
         path.write_bytes(text)
@@ -192,13 +210,81 @@ def _relog(trials, first, dt, robot_path, rrd, serve, port):
     return uri
 
 
-def write_report(trials: list[dict], out_dir: Path) -> Path:
-    """The paper's figures and a Markdown summary, from the logs only."""
+def _pyplot():
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    return plt
+
+
+def draw_e_sum(series: dict, path: Path) -> None:
+    """Fig. 4: e_sum vs iteration; series: set name -> (tau_f, [k], [e_sum])."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for name, (tau_f, ks, values) in series.items():
+        ax.plot(ks, values, "o-", label=f"{name} (tau_f = {tau_f:g} s)")
+    ax.set_xlabel("iteration k")
+    ax.set_ylabel("e_sum = sup_t sum_i |qtilde_i| [rad]")
+    ax.set_title("Fig. 4: e_sum vs iteration")
+    ax.grid(True)
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def draw_paths(name: str, desired: np.ndarray, actual: list, path: Path) -> None:
+    """Fig. 2/3: the desired flange path and the actual ones [(k, xyz), first, last]."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(5, 5))
+    ax.plot(desired[:, 0], desired[:, 1], "k--", label="desired")
+    for (k, x), style in zip(actual, ("r-", "b-")):
+        ax.plot(x[:, 0], x[:, 1], style, label=f"actual, k = {k}")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+    ax.set_aspect("equal")
+    ax.set_title(f"Fig. 2/3 ({name}): flange path in the horizontal plane")
+    ax.legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def draw_theta(name: str, thetas: list, trials: int, path: Path) -> None:
+    """theta_k(t) per iteration; thetas: [(k, dt, theta)] of the trials that logged one."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for k, dt, th in thetas:
+        ax.plot(np.arange(th.size) * dt, th, lw=0.8, label=f"k = {k}")
+    ax.set_xlabel("t [s]")
+    ax.set_ylabel("theta_k(t)")
+    ax.set_title(f"theta_k(t), set {name}")
+    ax.grid(True)
+    if trials <= 10:
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def draw_loop_timing(cycle_us: np.ndarray, lateness_us: np.ndarray, path: Path) -> None:
+    plt = _pyplot()
+    fig, axes = plt.subplots(1, 2, figsize=(9, 3.5))
+    axes[0].hist(cycle_us, bins=100, log=True)
+    axes[0].set_xlabel("cycle time (read + compute + write) [us]")
+    axes[1].hist(lateness_us, bins=100, log=True)
+    axes[1].set_xlabel("lateness [us]")
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def write_report(trials: list[dict], out_dir: Path, robot=None, pool=None) -> Path:
+    """The paper's figures and a Markdown summary, from the logs only. robot: the one attached to
+    the first trial's log, if already loaded (robot_of_run). pool: a process pool that draws the
+    theta and timing figures meanwhile (the same drawing code: the same bytes)."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     sets: dict[str, list[dict]] = {}
@@ -206,22 +292,26 @@ def write_report(trials: list[dict], out_dir: Path) -> Path:
         sets.setdefault(t["set"], []).append(t)
     for s in sets.values():
         s.sort(key=lambda t: t["k"])
-    lines = ["# ailc-hw report", "", "Computed from the MCAP trial logs only.", ""]
-    # Fig. 4: e_sum vs iteration
-    fig, ax = plt.subplots(figsize=(6, 4))
+    drawing = []
+
+    def draw(fn, *args) -> None:  # on the pool where there is one, here otherwise
+        drawing.append(pool.submit(fn, *args) if pool is not None else fn(*args))
+
     for name, s in sets.items():
-        ax.plot([t["k"] for t in s], [t["e_sum"] for t in s], "o-",
-                label=f"{name} (tau_f = {s[0]['tau_f']:g} s)")
-    ax.set_xlabel("iteration k")
-    ax.set_ylabel("e_sum = sup_t sum_i |qtilde_i| [rad]")
-    ax.set_title("Fig. 4: e_sum vs iteration")
-    ax.grid(True)
-    ax.legend()
-    fig.tight_layout()
-    fig.savefig(out_dir / "fig4_e_sum.png", dpi=120)
-    plt.close(fig)
-    lines += ["![e_sum vs iteration](fig4_e_sum.png)", ""]
-    robot = robot_from_log(trials[0])
+        thetas = [(t["k"], float(t["learning"][0]["dt"]), np.asarray(t["learning"][0]["theta"]))
+                  for t in s if t["learning"] and t["learning"][0].get("theta") is not None]
+        draw(draw_theta, name, thetas, len(s), out_dir / f"theta_{name}.png")
+    lat = np.concatenate([np.asarray(t["timing"][0]["lateness_ns"]) for t in trials
+                          if t["timing"]] or [np.zeros(1)]) / 1e3
+    cyc = np.concatenate([np.asarray(t["timing"][0]["read_ns"]) + t["timing"][0]["compute_ns"]
+                          + np.asarray(t["timing"][0]["write_ns"]) for t in trials
+                          if t["timing"]] or [np.zeros(1)]) / 1e3
+    draw(draw_loop_timing, cyc, lat, out_dir / "loop_timing.png")
+    draw_e_sum({name: (s[0]["tau_f"], [t["k"] for t in s], [t["e_sum"] for t in s])
+                for name, s in sets.items()}, out_dir / "fig4_e_sum.png")
+    lines = ["# ailc-hw report", "", "Computed from the MCAP trial logs only.", "",
+             "![e_sum vs iteration](fig4_e_sum.png)", ""]
+    robot = robot or robot_from_log(trials[0])
     for name, s in sets.items():
         lines += [f"## set {name} (tau_b = {s[0]['tau_b']:g} s, tau_f = {s[0]['tau_f']:g} s)", "",
                   "| k | e_sum [rad] | law | max theta | misses | samples | recovered |",
@@ -231,55 +321,18 @@ def write_report(trials: list[dict], out_dir: Path) -> Path:
                          f"{t['misses']} | {t['samples']} | {t['recovered']} |")
         lines.append("")
         # Fig. 2/3: desired and actual Cartesian paths at the first and last iteration
-        fig, ax = plt.subplots(figsize=(5, 5))
         first, last = s[0], s[-1]
-        xd = np.array([robot.fk(q)[:3, 3] for q in joint_states(first)["q_d"][::20]])
-        ax.plot(xd[:, 0], xd[:, 1], "k--", label="desired")
-        for t, style in ((first, "r-"), (last, "b-")):
-            x = np.array([robot.fk(q)[:3, 3] for q in joint_states(t)["q"][::20]])
-            ax.plot(x[:, 0], x[:, 1], style, label=f"actual, k = {t['k']}")
-        ax.set_xlabel("x [m]")
-        ax.set_ylabel("y [m]")
-        ax.set_aspect("equal")
-        ax.set_title(f"Fig. 2/3 ({name}): flange path in the horizontal plane")
-        ax.legend()
-        fig.tight_layout()
-        fig.savefig(out_dir / f"fig23_path_{name}.png", dpi=120)
-        plt.close(fig)
-        # theta_k(t) per iteration
-        fig, ax = plt.subplots(figsize=(7, 4))
-        for t in s:
-            if t["learning"] and t["learning"][0].get("theta") is not None:
-                th = np.asarray(t["learning"][0]["theta"])
-                ax.plot(np.arange(th.size) * float(t["learning"][0]["dt"]), th, lw=0.8,
-                        label=f"k = {t['k']}")
-        ax.set_xlabel("t [s]")
-        ax.set_ylabel("theta_k(t)")
-        ax.set_title(f"theta_k(t), set {name}")
-        ax.grid(True)
-        if len(s) <= 10:
-            ax.legend(fontsize=7)
-        fig.tight_layout()
-        fig.savefig(out_dir / f"theta_{name}.png", dpi=120)
-        plt.close(fig)
+        flange = lambda qs: np.array([robot.fk(q)[:3, 3] for q in qs[::20]])  # noqa: E731
+        draw_paths(name, flange(joint_states(first)["q_d"]),
+                   [(t["k"], flange(joint_states(t)["q"])) for t in (first, last)],
+                   out_dir / f"fig23_path_{name}.png")
         lines += [f"![paths {name}](fig23_path_{name}.png)", f"![theta {name}](theta_{name}.png)", ""]
-    # loop timing histogram
-    lat = np.concatenate([np.asarray(t["timing"][0]["lateness_ns"]) for t in trials
-                          if t["timing"]] or [np.zeros(1)]) / 1e3
-    cyc = np.concatenate([np.asarray(t["timing"][0]["read_ns"]) + t["timing"][0]["compute_ns"]
-                          + np.asarray(t["timing"][0]["write_ns"]) for t in trials
-                          if t["timing"]] or [np.zeros(1)]) / 1e3
-    fig, axes = plt.subplots(1, 2, figsize=(9, 3.5))
-    axes[0].hist(cyc, bins=100, log=True)
-    axes[0].set_xlabel("cycle time (read + compute + write) [us]")
-    axes[1].hist(lat, bins=100, log=True)
-    axes[1].set_xlabel("lateness [us]")
-    fig.tight_layout()
-    fig.savefig(out_dir / "loop_timing.png", dpi=120)
-    plt.close(fig)
     lines += ["## loop timing", "", f"cycle time p50 {np.percentile(cyc, 50):.1f} us, p99 "
               f"{np.percentile(cyc, 99):.1f} us; lateness p99 {np.percentile(lat, 99):.1f} us, max "
               f"{lat.max():.1f} us", "", "![loop timing](loop_timing.png)", ""]
+    for d in drawing:
+        if pool is not None:
+            d.result()  # a figure that failed to draw fails the report
     md = out_dir / "report.md"
     md.write_text("\n".join(lines))
     (out_dir / "report.json").write_text(json.dumps(
