@@ -102,27 +102,28 @@ def cmd_replay(args, out) -> int:
 
 
 def _report(args, out) -> int:
-    """The report of a run: the logs are read on two spawned processes (the end-of-trial messages
-    of every trial, then the cycles of the trials drawn) while this process imports matplotlib and
-    loads the run's robot on threads (the main thread only waits on the pool meanwhile)."""
+    """The report of a run: the logs are read on two spawned processes (the cycles of the trials
+    drawn, then the end-of-trial messages of every trial), which then import matplotlib and draw
+    the figures, while this process loads the run's robot on a thread (for the flange paths) and
+    gathers the tables. This process never imports matplotlib."""
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor, ThreadPoolExecutor
 
     from .replay import (load_run, prefetch_joint_states, print_replay, robot_of_run,
                          start_drawn_reads, write_report)
 
-    threads = ThreadPoolExecutor(2)
-    plotting = threads.submit(_import_matplotlib)
+    threads = ThreadPoolExecutor(1)
     robot = threads.submit(robot_of_run, args.path)
     with ProcessPoolExecutor(2, mp_context=mp.get_context("spawn")) as pool:
         started = start_drawn_reads(args.path, pool)
+        for _ in range(2):  # queued behind the drawn trials' reads: the workers draw the figures
+            pool.submit(_import_matplotlib)
         trials = load_run(args.path, per_trial_only=True, pool=pool)
         if not trials:
             out.print(f"no trial logs under {args.path}")
             return 1
         prefetch_joint_states(trials, pool, started)
         print_replay(out, trials)
-        plotting.result()
         try:
             loaded = robot.result()
         except Exception:  # noqa: BLE001 - e.g. a cut first file: write_report reads its own

@@ -284,7 +284,8 @@ def draw_loop_timing(cycle_us: np.ndarray, lateness_us: np.ndarray, path: Path) 
 def write_report(trials: list[dict], out_dir: Path, robot=None, pool=None) -> Path:
     """The paper's figures and a Markdown summary, from the logs only. robot: the one attached to
     the first trial's log, if already loaded (robot_of_run). pool: a process pool that draws the
-    theta and timing figures meanwhile (the same drawing code: the same bytes)."""
+    figures (the same drawing code: the same bytes) while this process computes the flange paths
+    of the next."""
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     sets: dict[str, list[dict]] = {}
@@ -307,8 +308,8 @@ def write_report(trials: list[dict], out_dir: Path, robot=None, pool=None) -> Pa
                           + np.asarray(t["timing"][0]["write_ns"]) for t in trials
                           if t["timing"]] or [np.zeros(1)]) / 1e3
     draw(draw_loop_timing, cyc, lat, out_dir / "loop_timing.png")
-    draw_e_sum({name: (s[0]["tau_f"], [t["k"] for t in s], [t["e_sum"] for t in s])
-                for name, s in sets.items()}, out_dir / "fig4_e_sum.png")
+    draw(draw_e_sum, {name: (s[0]["tau_f"], [t["k"] for t in s], [t["e_sum"] for t in s])
+                      for name, s in sets.items()}, out_dir / "fig4_e_sum.png")
     lines = ["# ailc-hw report", "", "Computed from the MCAP trial logs only.", "",
              "![e_sum vs iteration](fig4_e_sum.png)", ""]
     robot = robot or robot_from_log(trials[0])
@@ -323,9 +324,9 @@ def write_report(trials: list[dict], out_dir: Path, robot=None, pool=None) -> Pa
         # Fig. 2/3: desired and actual Cartesian paths at the first and last iteration
         first, last = s[0], s[-1]
         flange = lambda qs: np.array([robot.fk(q)[:3, 3] for q in qs[::20]])  # noqa: E731
-        draw_paths(name, flange(joint_states(first)["q_d"]),
-                   [(t["k"], flange(joint_states(t)["q"])) for t in (first, last)],
-                   out_dir / f"fig23_path_{name}.png")
+        draw(draw_paths, name, flange(joint_states(first)["q_d"]),
+             [(t["k"], flange(joint_states(t)["q"])) for t in (first, last)],
+             out_dir / f"fig23_path_{name}.png")
         lines += [f"![paths {name}](fig23_path_{name}.png)", f"![theta {name}](theta_{name}.png)", ""]
     lines += ["## loop timing", "", f"cycle time p50 {np.percentile(cyc, 50):.1f} us, p99 "
               f"{np.percentile(cyc, 99):.1f} us; lateness p99 {np.percentile(lat, 99):.1f} us, max "

@@ -44,3 +44,16 @@ def shared_memory_left_as_found():
     yield
     left = {p.name for p in SHM_DIR.glob(f"{PREFIX}*")} - before
     assert not left, f"the suite left shared memory behind: {sorted(left)}"
+
+
+@pytest.fixture(autouse=True)
+def cpu_affinity_as_found():
+    """A paced session pins its process to realtime.cpu (for the CLI, the whole process): an
+    in-process test that does so would leave every later test on one core (and the sets of their
+    runs one after the other, ailc_hw.parallel_sets)."""
+    import os
+
+    before = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
+    yield
+    if before is not None and os.sched_getaffinity(0) != before:
+        os.sched_setaffinity(0, before)
