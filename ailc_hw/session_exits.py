@@ -7,6 +7,7 @@ from __future__ import annotations
 import logging
 import signal
 import threading
+from concurrent.futures import ThreadPoolExecutor
 
 log = logging.getLogger("ailc_hw.session")
 
@@ -47,7 +48,11 @@ def stop_writers(writers: list) -> dict | None:
     the record a single writer of the same trials gives."""
     if not writers:
         return None
-    files = [f for w in writers for f in w.stop()]
+    if len(writers) == 1:
+        files = writers[0].stop()
+    else:  # at once: each waits ~0.1 s for its last file and its process's exit
+        with ThreadPoolExecutor(len(writers), thread_name_prefix="ailc-hw-stop-writer") as ex:
+            files = [f for done in ex.map(lambda w: w.stop(), writers) for f in done]
     return {"files": len(files), "overflow": sum(w.overflow for w in writers),
             "writer_died": next((w.died for w in writers if w.died), None),
             "bytes": [f[3] for f in files], "messages": [f[2] for f in files]}

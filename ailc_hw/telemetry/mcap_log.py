@@ -7,6 +7,8 @@ from __future__ import annotations
 import json
 import os
 import time
+from collections import deque
+from itertools import repeat
 from pathlib import Path
 
 import numpy as np
@@ -135,8 +137,9 @@ class TrialLogWriter:
             for name in pb.ARRAYS:
                 block[name] = rows[:, getattr(lay, name)]
             raw, size = block.tobytes(), block.itemsize
-            for i, start in enumerate(starts):
-                log(raw[i * size:(i + 1) * size], start, None)
+            # map over the messages' bytes: no Python frame a message (0.6 -> 0.35 us here)
+            deque(map(log, [raw[i:i + size] for i in range(0, len(raw), size)], starts,
+                      repeat(None)), maxlen=0)
         else:
             rows32 = rows.astype(np.float32)
             for r, r32, start in zip(rows, rows32, starts):
