@@ -3,7 +3,8 @@ accounting. The same code runs every backend.
 
 Pacing:
 - ``realtime``: sleep until ``spin_us`` before the deadline, then spin (a plain sleep on a stock
-  kernel is late by the timer slack; spinning the last ~200 us removes most of it).
+  kernel is late by the timer slack and the wake-up; spinning the last ~100 us removes most of
+  it; a spin no longer than the thread's scheduler slice, realtime.slice_us, is not cut by it).
 - ``none``: as fast as possible (simulation); lateness is then zero by definition.
 - ``hardware``: the backend's read blocks until the device's next sample, so the read paces the
   cycle; lateness is when the read came back with it, against the nominal grid.
@@ -93,7 +94,7 @@ class DeadlinePolicy:
 
 
 def run_cycles(backend, cycle, slots: int, period_s: float, pacing: str, timing: TrialTiming,
-               q: np.ndarray, tau: np.ndarray, spin_us: float = 200.0, stop=None,
+               q: np.ndarray, tau: np.ndarray, spin_us: float = 100.0, stop=None,
                policy: DeadlinePolicy = DeadlinePolicy(), stamp=None, clock=HOST_CLOCK) -> int:
     """Run slots 0..slots-1: t = read_encoders(q) -> cycle(i, t, q, tau) -> write_torques(tau).
 
@@ -138,9 +139,10 @@ def run_cycles(backend, cycle, slots: int, period_s: float, pacing: str, timing:
             now = now_ns()
             if deadline - now > spin:
                 sleep((deadline - now - spin) * 1e-9)
-            while now_ns() < deadline:
+            while (a := now_ns()) < deadline:  # the reading that ends the spin starts the cycle
                 pass
-        a = now_ns()
+        else:
+            a = now_ns()
         try:
             t = read(q)
         except HALError as exc:  # a timeout, or a fault the backend reports: a trip

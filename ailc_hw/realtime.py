@@ -8,10 +8,22 @@ import ctypes
 import ctypes.util
 import gc
 import os
+import platform
 import threading
 
 MCL_CURRENT, MCL_FUTURE = 1, 2
 PR_SET_TIMERSLACK = 29
+#: sched_setattr(2) / sched_getattr(2) by machine: glibc wraps them only from 2.41
+_SCHED_ATTR_CALLS = {"x86_64": (314, 315), "aarch64": (274, 275)}
+
+
+class _SchedAttr(ctypes.Structure):
+    """struct sched_attr (SCHED_ATTR_SIZE_VER1); for SCHED_OTHER, sched_runtime is the slice."""
+    _fields_ = [("size", ctypes.c_uint32), ("sched_policy", ctypes.c_uint32),
+                ("sched_flags", ctypes.c_uint64), ("sched_nice", ctypes.c_int32),
+                ("sched_priority", ctypes.c_uint32), ("sched_runtime", ctypes.c_uint64),
+                ("sched_deadline", ctypes.c_uint64), ("sched_period", ctypes.c_uint64),
+                ("sched_util_min", ctypes.c_uint32), ("sched_util_max", ctypes.c_uint32)]
 
 
 def _libc():
@@ -52,7 +64,52 @@ def harden(cfg) -> list[str]:
         except (OSError, AttributeError) as exc:
             msgs.append(f"SCHED_FIFO {cfg.sched_fifo_priority} refused ({exc}); staying SCHED_OTHER "
                         "(grant CAP_SYS_NICE or an rtprio limit in /etc/security/limits.conf)")
+    if cfg.slice_us > 0 and scheduler_name() == "SCHED_OTHER":
+        msgs.append(request_slice(int(cfg.slice_us * 1000)))
     return msgs
+
+
+def _sched_attr_call(which: int, attr: _SchedAttr) -> int:
+    """0, or the errno of sched_setattr (which=0) / sched_getattr (which=1) on this thread."""
+    numbers = _SCHED_ATTR_CALLS.get(platform.machine())
+    if numbers is None:
+        return -1
+    extra = (ctypes.sizeof(attr), 0) if which else (0,)
+    if _libc().syscall(numbers[which], 0, ctypes.byref(attr), *extra) != 0:
+        return ctypes.get_errno()
+    return 0
+
+
+def slice_ns() -> int | None:
+    """This thread's EEVDF slice (SCHED_OTHER, Linux 6.12+), or None where it cannot be read."""
+    attr = _SchedAttr()
+    if _sched_attr_call(1, attr) != 0 or attr.sched_policy != 0 or attr.sched_runtime == 0:
+        return None
+    return int(attr.sched_runtime)
+
+
+def request_slice(ns: int) -> str:
+    """Ask EEVDF for a short slice for this SCHED_OTHER thread. Its wake-up then preempts a running
+    task with a longer one (PREEMPT_SHORT, Linux 6.12+; no privilege needed): without it the loop,
+    woken for its deadline, waits out the slice of whatever runs on its CPU (a kernel thread's
+    3 ms burst is a missed deadline; see the README's loop figures). Read-modify-write: the
+    policy and nice value stay as they are."""
+    attr = _SchedAttr()
+    err = _sched_attr_call(1, attr)
+    if err == -1:
+        return f"scheduler slice: no sched_setattr call known on {platform.machine()}"
+    if err or attr.sched_policy != 0:
+        return f"scheduler slice not read ({os.strerror(err) if err else 'not SCHED_OTHER'})"
+    before = attr.sched_runtime
+    attr.size, attr.sched_flags, attr.sched_runtime = ctypes.sizeof(attr), 0, ns
+    err = _sched_attr_call(0, attr)
+    if err:
+        return f"scheduler slice {ns / 1000:g} us refused ({os.strerror(err)})"
+    got = slice_ns()
+    if got != ns:  # before 6.12 the kernel takes the call and ignores the runtime
+        return (f"scheduler slice {ns / 1000:g} us not taken (the kernel reads back {got}; "
+                "custom slices need Linux 6.12+): a wake-up may wait out another task's slice")
+    return f"scheduler slice {ns / 1000:g} us (was {before / 1000:g} us)"
 
 
 def scheduler_name() -> str:

@@ -32,7 +32,7 @@ from .measures import e_sum, reset_condition
 from .persist import atomic_write_json, index_on_disk, save_arrays, save_learned, write_index
 from .provenance import git_revision, version
 from .telemetry.trial_log import end_of_trial_payload
-from .realtime import gc_frozen, harden, scheduler_name
+from .realtime import gc_frozen, harden, scheduler_name, slice_ns
 from .reference import JointReference
 from .reset_move import SETTLED, ReturnMove
 from .robot import Robot
@@ -380,8 +380,8 @@ class Session:
                 self.realtime_messages = harden(self.exp.realtime)
                 for m in self.realtime_messages:
                     log.info("realtime: %s", m)
-            log.info("session start: backend %s, pacing %s, scheduler %s", self.backend.name,
-                     self.pacing, scheduler_name())
+            log.info("session start: backend %s, pacing %s, scheduler %s, slice %s ns",
+                     self.backend.name, self.pacing, scheduler_name(), slice_ns())
             self.ended = "running"
             self.backend.open()
             self.backend.warm_up()

@@ -85,4 +85,5 @@ realtime:                      # each step warns and goes on when the host refus
   mlockall: true
   timer_slack_ns: 1
   freeze_gc: true
-  spin_us: 200.0
+  spin_us: 100.0               # sleep, then spin the last 100 us (no longer than the slice)
+  slice_us: 100.0              # EEVDF slice: the loop's wake-up preempts a running task

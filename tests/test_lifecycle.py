@@ -268,6 +268,48 @@ def test_realtime_hardening_reports_every_step():
     assert gc.isenabled()
 
 
+def test_short_scheduler_slice_is_taken_or_refused_with_a_message():
+    """realtime.slice_us: on Linux 6.12+ the control thread's slice reads back as asked, with its
+    nice value untouched (read-modify-write); elsewhere harden says it was not taken."""
+    import os
+    import threading
+
+    from ailc_hw.config.experiment import Realtime
+    from ailc_hw.realtime import harden, slice_ns
+
+    out = {}
+
+    def control_thread():  # a thread of its own: the test process keeps its scheduling
+        tid = threading.get_native_id()
+        os.setpriority(os.PRIO_PROCESS, tid, 5)
+        cfg = Realtime(sched_fifo_priority=0, cpu=-1, mlockall=False, timer_slack_ns=0,
+                       freeze_gc=False, spin_us=200.0, slice_us=250.0)
+        out.update(msgs=harden(cfg), slice=slice_ns(), nice=os.getpriority(os.PRIO_PROCESS, tid))
+
+    t = threading.Thread(target=control_thread)
+    t.start()
+    t.join()
+    (msg,) = [m for m in out["msgs"] if m.startswith("scheduler slice")]
+    assert out["nice"] == 5
+    if msg.startswith("scheduler slice 250 us (was "):
+        assert out["slice"] == 250_000
+    else:
+        assert "not" in msg or "refused" in msg, msg
+        assert out["slice"] != 250_000
+
+
+def test_scheduler_slice_outside_the_kernels_range_is_refused_by_the_config():
+    from ailc_hw.config.experiment import Realtime
+
+    base = dict(sched_fifo_priority=0, cpu=-1, mlockall=False, timer_slack_ns=0, freeze_gc=False,
+                spin_us=200.0)
+    assert Realtime(**base).slice_us == 100.0  # older run directories load with the default
+    assert Realtime(**base, slice_us=0).slice_us == 0
+    for bad in (50.0, 100_001.0, -1.0):
+        with pytest.raises(ValueError):
+            Realtime(**base, slice_us=bad)
+
+
 def test_hardware_paced_loop_follows_the_backend_clock(tmp_path):
     from ailc_hw.sim import SimBackend
 

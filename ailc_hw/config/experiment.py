@@ -102,8 +102,21 @@ class Realtime(Strict):
     timer_slack_ns: int = Doc("timer slack of the control thread (0 = leave as is) [ns]", ge=0,
                               le=10_000_000)
     freeze_gc: bool = Doc("freeze and disable the garbage collector during trials")
-    spin_us: float = Doc("realtime pacing: sleep until this long before the deadline, then spin [us]",
+    spin_us: float = Doc("realtime pacing: sleep until this long before the deadline, then spin "
+                         "(no longer than slice_us, or the slice's end may cut the spin) [us]",
                          ge=0, le=10000)
+    slice_us: float = Doc(
+        "SCHED_OTHER only: the scheduler slice the control thread asks for (Linux 6.12+, no "
+        "privilege needed; 0 = leave as is, else 100 to 100000, the kernel's range). A short slice "
+        "lets the loop's wake-up preempt a running task instead of waiting out its slice [us]",
+        ge=0, le=100_000, default=100.0)
+
+    @field_validator("slice_us")
+    @classmethod
+    def _slice_range(cls, v: float) -> float:
+        if 0 < v < 100:
+            raise ValueError("0 (leave as is) or 100 to 100000 us (the kernel's range)")
+        return v
 
 class Disturbance(Strict):
     kind: Literal["none", "constant", "sinusoid"] = Doc("iteration-invariant d(t) of Assumption 2")
