@@ -72,11 +72,14 @@ def harden(cfg) -> list[str]:
 def _sched_attr_call(which: int, attr: _SchedAttr) -> int:
     """0, or the errno of sched_setattr (which=0) / sched_getattr (which=1) on this thread."""
     numbers = _SCHED_ATTR_CALLS.get(platform.machine())
-    if numbers is None:
+    if numbers is None or platform.system() != "Linux":
         return -1
     extra = (ctypes.sizeof(attr), 0) if which else (0,)
-    if _libc().syscall(numbers[which], 0, ctypes.byref(attr), *extra) != 0:
-        return ctypes.get_errno()
+    try:
+        if _libc().syscall(numbers[which], 0, ctypes.byref(attr), *extra) != 0:
+            return ctypes.get_errno()
+    except (OSError, AttributeError):
+        return -1
     return 0
 
 
@@ -97,7 +100,8 @@ def request_slice(ns: int) -> str:
     attr = _SchedAttr()
     err = _sched_attr_call(1, attr)
     if err == -1:
-        return f"scheduler slice: no sched_setattr call known on {platform.machine()}"
+        return (f"scheduler slice: no sched_setattr on {platform.system()} {platform.machine()}: a "
+                "wake-up may wait out another task's slice")
     if err or attr.sched_policy != 0:
         return f"scheduler slice not read ({os.strerror(err) if err else 'not SCHED_OTHER'})"
     before = attr.sched_runtime

@@ -293,9 +293,18 @@ def test_short_scheduler_slice_is_taken_or_refused_with_a_message():
     assert out["nice"] == 5
     if msg.startswith("scheduler slice 250 us (was "):
         assert out["slice"] == 250_000
-    else:
-        assert "not" in msg or "refused" in msg, msg
+    else:  # an older kernel, or a machine without the call: said, and nothing changed
+        assert msg.startswith(("scheduler slice 250 us not taken", "scheduler slice 250 us refused",
+                               "scheduler slice: no sched_setattr")), msg
         assert out["slice"] != 250_000
+
+
+def test_scheduler_slice_where_there_is_no_sched_setattr(monkeypatch):
+    from ailc_hw import realtime
+
+    monkeypatch.setattr(realtime.platform, "system", lambda: "Darwin")
+    msg = realtime.request_slice(100_000)
+    assert msg.startswith("scheduler slice: no sched_setattr on Darwin") and realtime.slice_ns() is None
 
 
 def test_scheduler_slice_outside_the_kernels_range_is_refused_by_the_config():
