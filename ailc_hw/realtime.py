@@ -69,6 +69,32 @@ def harden(cfg) -> list[str]:
     return msgs
 
 
+def scheduling_state() -> dict:
+    """What harden changes about this thread's scheduling (not mlockall), to put back after."""
+    state = {"slice_ns": slice_ns()}
+    try:
+        state["affinity"] = os.sched_getaffinity(0)
+        state["policy"] = os.sched_getscheduler(0)
+        state["param"] = os.sched_getparam(0)
+    except (OSError, AttributeError):
+        pass
+    return state
+
+
+def restore_scheduling(state: dict) -> None:
+    """Put the thread back as scheduling_state found it (a session pins and reprioritises only
+    for its trials: a Python caller's process is left as it was)."""
+    try:
+        if "policy" in state and os.sched_getscheduler(0) != state["policy"]:
+            os.sched_setscheduler(0, state["policy"], state["param"])
+        if "affinity" in state and os.sched_getaffinity(0) != state["affinity"]:
+            os.sched_setaffinity(0, state["affinity"])
+    except (OSError, AttributeError):
+        pass
+    if state["slice_ns"] is not None and slice_ns() != state["slice_ns"]:
+        request_slice(state["slice_ns"])
+
+
 def _sched_attr_call(which: int, attr: _SchedAttr) -> int:
     """0, or the errno of sched_setattr (which=0) / sched_getattr (which=1) on this thread."""
     numbers = _SCHED_ATTR_CALLS.get(platform.machine())

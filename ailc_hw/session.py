@@ -32,7 +32,8 @@ from .measures import e_sum, reset_condition
 from .persist import atomic_write_json, index_on_disk, save_arrays, save_learned, write_index
 from .provenance import git_revision, version
 from .telemetry.trial_log import end_of_trial_payload
-from .realtime import gc_frozen, harden, scheduler_name, slice_ns
+from .realtime import (gc_frozen, harden, restore_scheduling, scheduler_name, scheduling_state,
+                       slice_ns)
 from .reference import JointReference
 from .reset_move import SETTLED, ReturnMove
 from .robot import Robot
@@ -375,6 +376,7 @@ class Session:
         log.addHandler(handler)
         log.setLevel(logging.INFO)
         old_handlers = install_signal_handlers(self.stop)
+        scheduling = scheduling_state()
         try:
             if self.harden_realtime:
                 self.realtime_messages = harden(self.exp.realtime)
@@ -417,6 +419,7 @@ class Session:
             writers = [self._telemetry] + [t for _, t in self.lanes]
             self.telemetry_report = stop_writers([w for w in writers if w is not None])
             restore_signal_handlers(old_handlers)
+            restore_scheduling(scheduling)
             log.info("session end: %s; backend closed with zero torque", self.ended)
             self.write_summary(final=True)
             log.removeHandler(handler)

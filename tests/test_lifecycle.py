@@ -479,3 +479,29 @@ def test_the_collector_never_runs_inside_a_trial_and_collects_first_only_when_pa
     assert bool(calls) is collects
     assert enabled_in_cycle and not any(enabled_in_cycle)
     assert gc.isenabled()
+
+
+def test_a_session_puts_the_threads_scheduling_back(tmp_path):
+    """harden() pins and reprioritises the thread for the trials; the session's end puts it back,
+    so a Python caller's process (or the next session) starts from where it was."""
+    import os
+
+    from ailc_hw.realtime import slice_ns
+
+    s, _, _, sets = session(tmp_path, overrides={"realtime.cpu": 0, "realtime.mlockall": False},
+                            duration=0.2, iterations=1)
+    s.harden_realtime = True
+    before = (os.sched_getaffinity(0), slice_ns())
+    seen = {}
+    run_set = s.run_set
+
+    def spy(tset):
+        seen["during"] = (os.sched_getaffinity(0), slice_ns())
+        return run_set(tset)
+
+    s.run_set = spy
+    s.run(sets)
+    assert seen["during"][0] == {0}
+    if before[1] is not None:  # a kernel with EEVDF slices (6.12+)
+        assert seen["during"][1] == 100_000
+    assert (os.sched_getaffinity(0), slice_ns()) == before
