@@ -229,6 +229,7 @@ def cmd_run(args, out) -> int:
             lanes.append((build(args.backend, exp, robot, out_dir, args.pacing,
                                 backend_options(args, args.backend)), None))
         if not args.no_log or args.dashboard or args.rrd:
+            from .realtime import cpus_besides
             from .telemetry.process import Telemetry
 
             dash = None
@@ -237,7 +238,8 @@ def cmd_run(args, out) -> int:
                         "trial_duration": exp.trial_duration_s,
                         "rrd": str(args.rrd) if args.rrd else None, "serve": bool(args.dashboard),
                         "port": args.dashboard_port, "reference_xyz": ref.x[::20].tolist()}
-            telemetry = Telemetry(out_dir, ref.q.shape[0], robot.n, dash)
+            cpus = cpus_besides(exp.realtime, pacing)
+            telemetry = Telemetry(out_dir, ref.q.shape[0], robot.n, dash, cpus)
             for i, (b, _) in enumerate(lanes):
                 lanes[i] = (b, Telemetry(out_dir, ref.q.shape[0], robot.n, None))
             if telemetry.dashboard_uri:

@@ -142,6 +142,18 @@ def request_slice(ns: int) -> str:
     return f"scheduler slice {ns / 1000:g} us (was {before / 1000:g} us)"
 
 
+def cpus_besides(cfg, pacing: str) -> set | None:
+    """Where the log writer should run: every usable CPU but the one a paced loop is pinned to
+    (realtime.cpu), so the writer's threads never share the loop's CPU; None: anywhere."""
+    if pacing == "none" or cfg.cpu < 0:
+        return None
+    try:
+        others = os.sched_getaffinity(0) - {cfg.cpu}
+    except (OSError, AttributeError):
+        return None
+    return others or None
+
+
 def scheduler_name() -> str:
     try:
         policy = os.sched_getscheduler(0)

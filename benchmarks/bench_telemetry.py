@@ -32,9 +32,15 @@ def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--seconds", type=float, default=10.0, help="length of each paced trial")
     ap.add_argument("--rounds", type=int, default=4, help="rounds of the three modes, interleaved")
+    ap.add_argument("--pin", type=int, default=None, metavar="CPU",
+                    help="also run MCAP + dashboard with the loop pinned to CPU (realtime.cpu; "
+                         "the writer then runs on the other CPUs)")
     args = ap.parse_args()
     print(f"machine: {platform.machine()}, {os.cpu_count()} cpus, Python {platform.python_version()}")
     modes = {"telemetry off": ["--no-log"], "MCAP": [], "MCAP + dashboard": ["--dashboard", "--rrd"]}
+    if args.pin is not None:
+        modes[f"... loop on CPU {args.pin}"] = ["--dashboard", "--rrd", "--set",
+                                              f"realtime.cpu={args.pin}"]
     results = {m: [] for m in modes}
     with tempfile.TemporaryDirectory() as d:
         robot = yaml.safe_load((ROOT / "configs" / "a465.yaml").read_text())

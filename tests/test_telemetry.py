@@ -475,3 +475,31 @@ def test_the_report_draws_the_same_figures_with_its_reads_in_parallel(logged_run
     assert main(["report", str(out), "--out", str(tmp_path / "parallel")]) == 0
     for f in sorted((tmp_path / "serial").iterdir()):
         assert f.read_bytes() == (tmp_path / "parallel" / f.name).read_bytes(), f.name
+
+
+def test_the_writer_keeps_off_a_pinned_loops_cpu(tmp_path):
+    """realtime.cpu pins a paced loop: the log writer (and the dashboard's threads it starts) then
+    runs on the other CPUs, set in the writer before any thread of its own."""
+    import os
+    import time
+    from types import SimpleNamespace
+
+    from ailc_hw.realtime import cpus_besides
+    from ailc_hw.telemetry.process import Telemetry
+
+    usable = os.sched_getaffinity(0)
+    loop_cpu = max(usable)
+    assert cpus_besides(SimpleNamespace(cpu=loop_cpu), "none") is None  # unpaced: not pinned
+    assert cpus_besides(SimpleNamespace(cpu=-1), "realtime") is None
+    others = cpus_besides(SimpleNamespace(cpu=loop_cpu), "realtime")
+    assert others == (usable - {loop_cpu} or None)
+    if others is None:
+        return  # one CPU: nowhere else to go (asserted above)
+    t = Telemetry(tmp_path, 100, 6, None, others)
+    try:
+        deadline = time.monotonic() + 30
+        while os.sched_getaffinity(t.proc.pid) != others and time.monotonic() < deadline:
+            time.sleep(0.05)
+        assert os.sched_getaffinity(t.proc.pid) == others
+    finally:
+        t.stop()

@@ -97,7 +97,8 @@ class SessionSafety(Strict):
 class Realtime(Strict):
     sched_fifo_priority: int = Doc("SCHED_FIFO priority of the control thread (0 = stay SCHED_OTHER)",
                                    ge=0, le=99)
-    cpu: int = Doc("pin the control thread to this CPU (-1 = no pinning)", ge=-1, le=4096)
+    cpu: int = Doc("pin the control thread to this CPU (-1 = no pinning); the log writer and the "
+                   "dashboard then run on the other CPUs", ge=-1, le=4096)
     mlockall: bool = Doc("lock all memory (no page faults in the cycle)")
     timer_slack_ns: int = Doc("timer slack of the control thread (0 = leave as is) [ns]", ge=0,
                               le=10_000_000)

@@ -21,11 +21,18 @@ from .ring import COL_TRIAL, HEAD, OVERFLOW, TAIL, SharedRing
 
 
 def _writer_main(ring_name: str, capacity: int, n_joints: int, commands, results,
-                 dashboard_opts, parent: int) -> None:
+                 dashboard_opts, parent: int, cpus: set | None = None) -> None:
     """The writer process: on any failure (disk full, a failed rename) it says why in one line,
-    tells the parent, and exits with status 3 (the parent stops the session, or goes on)."""
+    tells the parent, and exits with status 3 (the parent stops the session, or goes on).
+    cpus: where it may run (away from a pinned control loop's CPU), set before any thread of
+    its own (the dashboard's) starts, so they all inherit it."""
     import sys
 
+    if cpus:
+        try:
+            os.sched_setaffinity(0, cpus)
+        except (OSError, AttributeError):
+            pass
     try:
         _write_loop(ring_name, capacity, n_joints, commands, results, dashboard_opts, parent)
     except Exception as exc:  # noqa: BLE001 - whatever it is, the parent must hear of it
@@ -143,7 +150,7 @@ class Telemetry:
     and calls ``on_death`` (the session stops, or goes on without logs if asked to)."""
 
     def __init__(self, run_dir: Path, slots: int, n_joints: int,
-                 dashboard_opts: dict | None = None):
+                 dashboard_opts: dict | None = None, cpus: set | None = None):
         self.run_dir = Path(run_dir)
         self.capacity = 2 * slots + 1024  # a whole trial of lag never overflows
         self.ring = SharedRing(self.capacity, n_joints)  # rows sized from the robot
@@ -153,7 +160,8 @@ class Telemetry:
         self.commands.cancel_join_thread()  # exit never waits on a pipe a dead writer left full
         self.proc = ctx.Process(target=_writer_main, name="ailc-hw-telemetry",
                                 args=(self.ring.name, self.capacity, n_joints, self.commands,
-                                      self.results, dashboard_opts, os.getpid()), daemon=True)
+                                      self.results, dashboard_opts, os.getpid(), cpus),
+                                daemon=True)
         old = {s: signal.signal(s, signal.SIG_IGN) for s in _TERMINAL_SIGNALS}
         try:
             self.proc.start()
