@@ -241,7 +241,7 @@ def cmd_run(args, out) -> int:
             cpus = cpus_besides(exp.realtime, pacing)
             telemetry = Telemetry(out_dir, ref.q.shape[0], robot.n, dash, cpus)
             for i, (b, _) in enumerate(lanes):
-                lanes[i] = (b, Telemetry(out_dir, ref.q.shape[0], robot.n, None))
+                lanes[i] = (b, Telemetry(out_dir, ref.q.shape[0], robot.n, None, cpus))
             if telemetry.dashboard_uri:
                 out.print(f"dashboard: rerun {telemetry.dashboard_uri}", soft_wrap=True)
             if args.dashboard == "web":

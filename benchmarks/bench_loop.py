@@ -27,7 +27,8 @@ def measure(seconds: float, spin_us: float, fifo: int, slice_us: float = 0.0, ke
     """One mode's paced trials; keep (a list) receives each trial's TrialTiming."""
     from ailc_hw.config.experiment import load_experiment
     from ailc_hw.loop import TrialTiming, run_cycles
-    from ailc_hw.realtime import gc_frozen, harden, request_slice, scheduler_name, slice_ns
+    from ailc_hw.realtime import (gc_frozen, harden, restore_scheduling, scheduler_name,
+                                  scheduling_state)
     from ailc_hw.reference import generate
     from ailc_hw.safety import Supervisor
     from ailc_hw.trial import TrialController
@@ -37,7 +38,7 @@ def measure(seconds: float, spin_us: float, fifo: int, slice_us: float = 0.0, ke
     exp, robot = load_experiment(ROOT / "configs" / "paper.yaml")
     rt = exp.realtime.model_copy(update={"sched_fifo_priority": fifo, "spin_us": spin_us,
                                          "slice_us": slice_us})
-    slice_before = slice_ns()
+    before = scheduling_state()  # each mode starts from the thread as the kernel gave it
     msgs = harden(rt)
     dt = 1.0 / exp.rate_hz
     ref = generate(robot, exp.reference, dt, exp.trial_duration_s)
@@ -79,13 +80,7 @@ def measure(seconds: float, spin_us: float, fifo: int, slice_us: float = 0.0, ke
     cpu = (time.process_time() - cpu0) / (time.perf_counter() - wall0)
     sim.close()
     sched = scheduler_name()
-    if slice_before is not None and slice_ns() != slice_before:
-        request_slice(slice_before)  # the next mode starts from the kernel's slice
-    if fifo:  # back to SCHED_OTHER for whatever runs next
-        try:
-            os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
-        except OSError:
-            pass
+    restore_scheduling(before)
     lat, comp = np.concatenate(lat), np.concatenate(comp)
     return sched, msgs, lat, comp, misses, slots, trips, cpu
 

@@ -48,17 +48,11 @@ def shared_memory_left_as_found():
 
 @pytest.fixture(autouse=True)
 def scheduling_as_found():
-    """A paced session pins its process to realtime.cpu (for the CLI, the whole process) and asks
-    for a short scheduler slice: an in-process test that does so would leave every later test on
+    """harden() pins the thread to realtime.cpu and asks for a short scheduler slice (a session
+    puts both back at its end): a test that calls it directly would leave every later test on
     one core (and the sets of their runs one after the other, ailc_hw.parallel_sets)."""
-    import os
+    from ailc_hw.realtime import restore_scheduling, scheduling_state
 
-    from ailc_hw.realtime import request_slice, slice_ns
-
-    before = os.sched_getaffinity(0) if hasattr(os, "sched_getaffinity") else None
-    slice_before = slice_ns()
+    before = scheduling_state()
     yield
-    if before is not None and os.sched_getaffinity(0) != before:
-        os.sched_setaffinity(0, before)
-    if slice_before is not None and slice_ns() != slice_before:
-        request_slice(slice_before)
+    restore_scheduling(before)
