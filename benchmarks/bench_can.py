@@ -4,11 +4,12 @@ convert) on python-can's virtual bus, beside its floor, and the computed bus loa
 The floor is python-can alone on the same virtual bus with the same answering bridge stand-in:
 two command frames packed and sent, the three feedback frames received and unpacked, no ailc_hw
 code on the host side. The driver and the floor are measured in interleaved rounds (the machine
-is shared: a round of each, in turn), and the ratio is of the medians over all rounds.
+is shared: blocks of 100 cycles of each, in turn), and the ratio is of the medians over all
+rounds.
 
 The bridge's answers are put in the host's queue at the CMD_B's send, so the figure is the host's
 own work only (the emulator's plant step is not in it).
-Run: python benchmarks/bench_can.py [--rounds 5] [--cycles 5000]"""
+Run: python benchmarks/bench_can.py [--rounds 5] [--cycles 5000] [--block 100]"""
 
 from __future__ import annotations
 
@@ -112,6 +113,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--cycles", type=int, default=5000, help="timed cycles per round and side")
+    ap.add_argument("--block", type=int, default=100, help="cycles per side before the next side")
     args = ap.parse_args()
 
     from ailc_hw.drivers.a465_bridge import protocol as p
@@ -145,13 +147,18 @@ def main() -> None:
         driver_cycles(drv, 1000, hb, lockstep.inner.queue, bridge)  # warm both paths
         floor_cycles(answering, emu.ids, 1000, hb, lockstep.inner.queue)
         drv_all, floor_all, drain_all = [], [], []
+        queue = lockstep.inner.queue
         for r in range(args.rounds):
-            d = driver_cycles(drv, args.cycles, hb, lockstep.inner.queue, bridge) / 1e3
-            f = floor_cycles(answering, emu.ids, args.cycles, hb, lockstep.inner.queue) / 1e3
-            g = floor_cycles(answering, emu.ids, args.cycles, hb, lockstep.inner.queue,
-                             drain=True) / 1e3
-            while bridge.recv(0.0) is not None:
-                pass
+            # interleaved in blocks of --block cycles: this VM's speed drifts by tens of per cent
+            # within seconds, and each side must see the same moments
+            d, f, g = [], [], []
+            for _ in range(max(1, args.cycles // args.block)):
+                d.append(driver_cycles(drv, args.block, hb, queue, bridge) / 1e3)
+                f.append(floor_cycles(answering, emu.ids, args.block, hb, queue) / 1e3)
+                g.append(floor_cycles(answering, emu.ids, args.block, hb, queue, drain=True) / 1e3)
+                while bridge.recv(0.0) is not None:
+                    pass
+            d, f, g = np.concatenate(d), np.concatenate(f), np.concatenate(g)
             drv_all.append(d)
             floor_all.append(f)
             drain_all.append(g)

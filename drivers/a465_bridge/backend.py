@@ -7,7 +7,8 @@ command, which the next read sends at the next deadline: the host's loop timing 
 timing, as the spec intends, at the price of one period of transport delay against the simulator.
 
 The per-cycle path runs on the control thread (no Notifier thread) with two pre-built messages
-packed in place by precompiled structs. Every unexpected, stale, mismatched or malformed frame is
+packed in place, and the feedback's bytes copied into one buffer; the arithmetic of both (torque
+to raw, int24 to counts, counts to radians) is compiled (frame_kernels.py). Every unexpected, stale, mismatched or malformed frame is
 counted and never raises; the spec's trip conditions and a lost bus (python-can raising on send
 or receive: the interface went down) raise BridgeFault (a HALError), which the HAL turns into FAULT
 and the loop into a trip. A missed cycle hands back the last sample with its old time stamp: the
@@ -46,6 +47,7 @@ import numpy as np
 from ailc_hw.hal import Backend, HALError
 
 from ..calibration import Calibration
+from . import frame_kernels as fk
 from . import protocol as p
 from .calibrated import COUNTERS_RESTARTED, CalibratedCounts  # noqa: F401 (re-exported)
 from .config import CanConfig
@@ -54,7 +56,7 @@ from .frame_clock import FrameClock
 from .handshake import Handshake
 
 log = logging.getLogger("ailc_hw.can")
-_FB_UNPACK = p.FB.unpack_from
+_PAIR_ERROR_OR_CLAMPED = p.FLAG_PAIR_ERROR | p.FLAG_CLAMPED
 
 COUNTER_NAMES = ("cycles", "missed_cycles", "stale_frames", "pair_errors", "unexpected_ids",
                  "malformed_frames", "bridge_clamps", "error_frames", "heartbeats",
@@ -112,18 +114,24 @@ class CanBridgeBackend(Handshake, CalibratedCounts, Backend):
         self.calibration: Calibration | None = None
         self._calibration_error: str | None = "the bridge was never opened"
         self._offset = np.zeros(6, np.int64)
-        self._scale = robot.rad_per_count
+        self._scale = np.ascontiguousarray(robot.rad_per_count, dtype=np.float64)
         self._cmd_a = can.Message(arbitration_id=self.ids.cmd_a, data=bytearray(8),
                                   is_extended_id=False)
         self._cmd_b = can.Message(arbitration_id=self.ids.cmd_b, data=bytearray(8),
                                   is_extended_id=False)
+        # numpy views of their data, packed in place (frame_kernels.pack_command)
+        self._cmd_a_bytes = np.frombuffer(self._cmd_a.data, np.uint8)
+        self._cmd_b_bytes = np.frombuffer(self._cmd_b.data, np.uint8)
         self._fb_ids = self.ids.fb
         self._fb_index = {aid: k for k, aid in enumerate(self._fb_ids)}  # FB_A/B/C -> 0/1/2
+        # FB_A/B/C of the pair in flight, 8 bytes each, decoded once all three are in
+        self._fb_raw = np.zeros(24, np.uint8)
+        view = memoryview(self._fb_raw)
+        self._fb_slot = (view[0:8], view[8:16], view[16:24])
         self._tau = np.zeros(6)
         self._ctrl = 0
         self._seq = 0
         self._pos = np.zeros(6, np.int64)
-        self._rel = np.zeros(6, np.int64)
         self._q_last = np.zeros(6)
         self._t_last = 0.0
         self._zero_tau = np.zeros(6)
@@ -143,12 +151,8 @@ class CanBridgeBackend(Handshake, CalibratedCounts, Backend):
 
     # --- frames -----------------------------------------------------------------------------------
     def _send_pair(self, seq: int, ctrl: int, tau: np.ndarray) -> None:
-        # on Python floats: round() on six numpy scalars was 12-16 us of a ~67 us cycle, on
-        # floats ~1 us (the same arithmetic; a nan or inf still raises in torque_to_raw)
-        r = p.torque_to_raw
-        t0, t1, t2, t3, t4, t5 = tau.tolist()
-        p.CMD.pack_into(self._cmd_a.data, 0, r(t0), r(t1), r(t2), seq, ctrl)
-        p.CMD.pack_into(self._cmd_b.data, 0, r(t3), r(t4), r(t5), seq, ctrl)
+        if not fk.pack_command(tau, seq, ctrl, self._cmd_a_bytes, self._cmd_b_bytes):
+            raise BridgeFault(f"torque command not finite: {tau.tolist()} N m (nothing sent)")
         try:
             self._bus.send(self._cmd_a)
             self._bus.send(self._cmd_b)
@@ -174,21 +178,20 @@ class CanBridgeBackend(Handshake, CalibratedCounts, Backend):
             if msg.dlc != 8 or len(data) != 8:
                 c["malformed_frames"] += 1
                 return 0
-            lo1, hi1, lo2, hi2, fseq, last = _FB_UNPACK(data, 0)
-            if fseq != seq:
+            if data[6] != seq:
                 c["stale_frames"] += 1
                 return 0
-            pos = self._pos
-            pos[2 * k] = (hi1 << 16) | lo1  # p.join24, inline: this runs three times a cycle
-            pos[2 * k + 1] = (hi2 << 16) | lo2
+            self._fb_slot[k][:] = data  # decoded when the pair's three are in (_exchange)
+            last = data[7]
             if k == 0:
                 self.bridge_state = last
             elif k == 1:
                 self.bridge_flags = last
-                if last & p.FLAG_PAIR_ERROR:
-                    c["pair_errors"] += 1
-                if last & p.FLAG_CLAMPED:
-                    c["bridge_clamps"] += 1
+                if last & _PAIR_ERROR_OR_CLAMPED:
+                    if last & p.FLAG_PAIR_ERROR:
+                        c["pair_errors"] += 1
+                    if last & p.FLAG_CLAMPED:
+                        c["bridge_clamps"] += 1
             else:
                 self.bridge_fault = last
             return 1 << k
@@ -285,6 +288,7 @@ class CanBridgeBackend(Handshake, CalibratedCounts, Backend):
         self.counters["cycles"] += 1
         if got == 7:  # the last frame of the answer to this pair: sent after `sent`, read now
             self.frame_clock.bound(msg.timestamp, sent, now())
+            fk.feedback_counts(self._fb_raw, self._pos)
             return True
         return False
 
@@ -304,10 +308,8 @@ class CanBridgeBackend(Handshake, CalibratedCounts, Backend):
         self._check_alive()
         if self._ctrl & p.CTRL_ENABLE:  # the answer itself may say the bridge left ENABLED
             self._check_held()
-        if ok:
-            self.counts[:] = self._pos
-            self.counts_to_rad(self._pos, q_out)
-            self._q_last[:] = q_out
+        if ok:  # counts, q_out and the last good sample in one compiled call
+            fk.counts_to_rad(self._pos, self._offset, self._scale, self.counts, q_out, self._q_last)
             self._t_last = t
             return t
         self.counters["missed_cycles"] += 1

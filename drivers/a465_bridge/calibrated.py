@@ -1,5 +1,5 @@
-"""The driver's side of calibration: counts to radians through the zero offsets, and the evidence
-that the offsets still hold (calibration.py keeps the file and its rules).
+"""The driver's side of calibration: the zero offsets, and the evidence that they still hold
+(calibration.py keeps the file and its rules).
 
 The zero offsets are trusted only while the counters are continuous. A reboot (a BOOT heartbeat,
 or counts that jumped since the last clean close) or a restart of the counters after an encoder
@@ -26,9 +26,7 @@ COUNTERS_RESTARTED = ("the bridge restarted its encoder counters at zero after a
 
 
 class CalibratedCounts:
-    def counts_to_rad(self, counts: np.ndarray, out: np.ndarray) -> None:
-        np.subtract(counts, self._offset, out=self._rel)
-        np.multiply(self._rel, self._scale, out=out)
+    # counts to radians through _offset: frame_kernels.counts_to_rad, in the driver's read
 
     def load_calibration(self) -> None:
         """Refuse unless a calibration exists and the counters have not restarted since."""
