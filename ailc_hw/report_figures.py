@@ -38,6 +38,10 @@ def save_figure(fig, path: Path, dpi: int = 120) -> None:
     _pyplot().close(fig)
 
 
+# fixed margins, not tight_layout: it measures every artist's extent at each figure, a tenth to a
+# third of the report's drawing time (the labels are short and known)
+_MARGINS = {"left": 0.13, "right": 0.96, "top": 0.92, "bottom": 0.12}
+
 # --- Fig. 4 -----------------------------------------------------------------------------------
 
 
@@ -59,7 +63,7 @@ def build_e_sum(series: dict, marks: dict | None = None):
     ax.set_title("Fig. 4: e_sum vs iteration")
     ax.grid(True)
     ax.legend(fontsize=7)
-    fig.tight_layout()
+    fig.subplots_adjust(**_MARGINS)
     return fig
 
 
@@ -91,9 +95,9 @@ def build_paths(name: str, desired: np.ndarray, actual: list):
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_aspect("equal")
-    ax.set_title(f"Fig. 2/3 ({name}): flange path in the horizontal plane")
+    ax.set_title(f"Fig. 2/3 ({name}): flange path in the horizontal plane", fontsize=10)
     ax.legend()
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.17, right=0.96, top=0.93, bottom=0.1)
     return fig
 
 
@@ -130,7 +134,7 @@ def build_theta(name: str, thetas: list, units: str = "joint_si"):
     ax.set_ylabel(f"theta_k(t) [{THETA_UNIT.get(units, units)}]")
     ax.set_title(f"theta_k(t), set {name}")
     ax.grid(True)
-    fig.tight_layout()
+    fig.subplots_adjust(**_MARGINS)
     return fig
 
 
@@ -141,6 +145,23 @@ def draw_theta(name: str, thetas: list, path: Path, units: str = "joint_si") -> 
 # --- tracking error and torque per joint ----------------------------------------------------------
 
 
+def envelope(t: np.ndarray, y: np.ndarray, buckets: int) -> tuple[np.ndarray, np.ndarray]:
+    """y(t) cut to each bucket's min and max, in their time order: at one or two buckets per pixel
+    column the drawn line is the same (a column's stroke spans its min to its max), every peak
+    is kept, and Agg strokes 2 x buckets points instead of every sample (20 001 a trial)."""
+    per = t.shape[0] // buckets
+    if per < 3:
+        return t, y
+    m = per * buckets
+    yb = y[:m].reshape(buckets, per)
+    rows = np.arange(buckets)
+    lo, hi = yb.argmin(axis=1), yb.argmax(axis=1)
+    first, second = np.minimum(lo, hi), np.maximum(lo, hi)
+    idx = np.stack([rows * per + first, rows * per + second], axis=1).ravel()
+    idx = np.concatenate([idx, np.arange(m, t.shape[0])])  # the samples past the last bucket
+    return t[idx], y[idx]
+
+
 def build_joints(name: str, runs: list, tau_limit: np.ndarray, tau_clamp: np.ndarray):
     """Per joint (rows): the tracking error qtilde_i(t) [rad] (left) and the torque written
     tau_i(t) [N m] against the robot file's limits (right), for the trials of ``runs``:
@@ -149,10 +170,12 @@ def build_joints(name: str, runs: list, tau_limit: np.ndarray, tau_clamp: np.nda
     n = runs[0][2].shape[1] if runs else 6
     fig, axes = plt.subplots(n, 2, figsize=(10, 1.6 * n + 1.0), sharex=True, squeeze=False)
     styles = ("tab:red", "tab:blue")
+    buckets = 1000  # the figure is 1000 px wide at dpi 100: two buckets per column of an axes
     for (k, t, qt, tau), colour in zip(runs, styles):
         for j in range(n):
-            axes[j, 0].plot(t, qt[:, j], lw=0.7, color=colour, label=f"k = {k}")
-            axes[j, 1].plot(t, tau[:, j], lw=0.7, color=colour, label=f"k = {k}")
+            axes[j, 0].plot(*envelope(t, qt[:, j], buckets), lw=0.7, color=colour, label=f"k = {k}")
+            axes[j, 1].plot(*envelope(t, tau[:, j], buckets), lw=0.7, color=colour,
+                            label=f"k = {k}")
     for j in range(n):
         axes[j, 0].set_ylabel(f"qtilde_{j + 1} [rad]", fontsize=8)
         axes[j, 1].set_ylabel(f"tau_{j + 1} [N m]", fontsize=8)
@@ -203,7 +226,7 @@ def build_loop_timing(cycle_us: np.ndarray, lateness_us: np.ndarray, paced: bool
                      "no deadlines)", ha="center", va="center", transform=axes[1].transAxes)
         axes[1].set_xticks([])
         axes[1].set_yticks([])
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.08, right=0.98, top=0.91, bottom=0.14, wspace=0.25)
     return fig
 
 

@@ -171,6 +171,31 @@ def test_report_draws_tracking_error_and_torque_against_the_limits(report, run2)
         levels = {round(abs(line.get_ydata()[0]), 6) for line in axes[j, 1].lines[2:]}
         assert robot.tau_max[j] in levels
     assert "limits.torque_nm" in [t.get_text() for t in axes[5, 1].get_legend().get_texts()]
+    # each trial's line is its envelope (1000 buckets: 2 points each, where a bucket holds 3
+    # samples or more): every extreme of the trial drawn, in time order
+    for j in range(6):
+        for line, (_, t, qt, _) in zip(axes[j, 0].lines, runs):
+            x, y = line.get_xdata(), line.get_ydata()
+            per = len(t) // 1000
+            assert len(x) == (len(t) if per < 3 else 2000 + len(t) - 1000 * per)
+            assert np.all(np.diff(x) >= 0)
+            assert (y.max(), y.min()) == (qt[:, j].max(), qt[:, j].min())
+
+
+def test_the_envelope_keeps_every_bucket_extreme():
+    from ailc_hw.report_figures import envelope
+
+    t = np.arange(20001) * 1e-3
+    y = np.random.default_rng(3).normal(size=t.size)
+    x, e = envelope(t, y, 1000)
+    per = 20
+    buckets = y[:20000].reshape(1000, per)
+    assert np.array_equal(e[:2000:2], np.where(buckets.argmin(1) < buckets.argmax(1),
+                                               buckets.min(1), buckets.max(1)))
+    assert np.array_equal(np.sort(e[:2000].reshape(1000, 2), axis=1)[:, 0], buckets.min(1))
+    assert x[-1] == t[-1] and e[-1] == y[-1]  # the sample past the last bucket
+    short = envelope(t[:100], y[:100], 1000)  # under 3 samples a bucket: every sample drawn
+    assert np.array_equal(short[0], t[:100]) and np.array_equal(short[1], y[:100])
 
 
 def test_report_md_has_short_e_sum_and_rms_and_max_per_joint(report, run2):
