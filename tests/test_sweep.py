@@ -89,6 +89,17 @@ def test_sweep_report_from_the_run_directories(local_sweep):
     report = local_sweep / "report"
     md = (report / "sweep.md").read_text()
     assert (report / "esum_vs_k.png").stat().st_size > 10_000
+    import matplotlib.pyplot as plt
+
+    from ailc_hw.sweep.report import build_curves, grouped
+    from ailc_hw.sweep.runner import load_sweep
+
+    fig = build_curves(grouped(local_sweep, load_sweep(local_sweep)[1]), {}, plt)
+    ax = fig.axes[0]
+    lo, hi = ax.get_xlim()
+    assert all(float(t).is_integer() for t in ax.get_xticks() if lo <= t <= hi)  # whole k only
+    assert ax.get_xlabel() == "iteration k" and ax.get_legend().get_texts()
+    plt.close(fig)
     sums = _summaries(local_sweep)
     last = {(s["sets"][0]["law"], s["sets"][0]["tau_f"]): s["sets"][0]["iterations"][-1]["e_sum"]
             for s in sums.values()}

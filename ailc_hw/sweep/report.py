@@ -126,6 +126,13 @@ def _matches(params: dict, at: dict, free: tuple = ()) -> bool:
 
 
 def plot_curves(groups: dict, at: dict, path: Path, plt) -> None:
+    fig = build_curves(groups, at, plt)
+    save_figure(fig, path, 110)
+    plt.close(fig)
+
+
+def build_curves(groups: dict, at: dict, plt):
+    """e_sum against k, one curve per law and window, at the grid point ``at``."""
     fig, ax = plt.subplots(figsize=(7.5, 4.5))
     for g in groups.values():
         if not _matches(g["params"], at):
@@ -135,6 +142,9 @@ def plot_curves(groups: dict, at: dict, path: Path, plt) -> None:
                                     if w in g["params"]))
         style = "-" if g["law"] == "paper" else "--"
         ax.semilogy(k, [g["mean"][i] for i in k], style, marker=".", label=label)
+    from matplotlib.ticker import MaxNLocator
+
+    ax.xaxis.set_major_locator(MaxNLocator(integer=True))  # iterations are whole numbers
     ax.set_xlabel("iteration k")
     ax.set_ylabel("e_sum [rad]")
     ax.set_title("e_sum against k at " + (", ".join(f"{k} = {v}" for k, v in at.items()) or
@@ -142,8 +152,7 @@ def plot_curves(groups: dict, at: dict, path: Path, plt) -> None:
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    save_figure(fig, path, 110)
-    plt.close(fig)
+    return fig
 
 
 def gain_maps(groups: dict, spec: SweepSpec, axes: list[str], at: dict, k: int) -> list[dict]:
