@@ -17,10 +17,20 @@ session's, and the others record that they were stopped by it."""
 from __future__ import annotations
 
 import os
+import sys
 import threading
 
 from .session_types import STOP_SIBLING, SiblingStopped
 from .set_runner import SetRunner
+
+
+def load_smoother() -> None:
+    """Import the smoother's module (scipy.signal); a failure is left to the set that needs it,
+    whose own import then raises it."""
+    try:
+        import scipy.signal  # noqa: F401
+    except ImportError:
+        pass
 
 
 def usable_cores() -> int:
@@ -77,6 +87,12 @@ def run_side_by_side(session, sets: list) -> None:
 
     for tset in sets:
         session.report.set_started(tset.name, tset.tau_b_s, tset.tau_f_s)
+    if "scipy.signal" not in sys.modules:
+        # its import (~1.5-2 s) while the first trials run: in a set's warm-up both sets waited
+        # on it with a core idle; the compiled blocks release the GIL, so now they overlap
+        for runner in session.runners:
+            runner.warm_smoother = False
+        threading.Thread(target=load_smoother, name="ailc-hw-import-smoother", daemon=True).start()
     threads = [threading.Thread(target=run, args=(runner, tset), name=f"ailc-hw-set-{tset.name}",
                                 daemon=True) for runner, tset in zip(session.runners, sets)]
     for t in threads:

@@ -61,6 +61,7 @@ class SetRunner:
         self.dt, self.theta_star, self.out_dir = session.dt, session.theta_star, session.out_dir
         self.pacing, self.clock, self.policy = session.pacing, session.clock, session.policy
         self.stop = session.stop  # one flag for every set: set by the signal handlers
+        self.warm_smoother = True  # _warm_up_between_trials loads scipy's smoother first
         # this set's own
         self.backend = backend
         self.supervisor = Supervisor(self.robot, self.dt)
@@ -186,10 +187,13 @@ class SetRunner:
     def _warm_up_between_trials(self, ctl: TrialController) -> None:
         """Load the off-line estimators' compiled code now (seconds, the first time in a process,
         holding the GIL) rather than in the first pause between trials: an emulated bridge on a
-        thread of this process would miss its heartbeats there."""
+        thread of this process would miss its heartbeats there. Sets side by side (unpaced, no
+        bridge thread) leave the smoother's import to a thread of its own (warm_smoother False,
+        parallel_sets.run_side_by_side) while their first trials run."""
         rows = min(64, ctl.qbar_log.shape[0])
-        smoother_derivative(np.zeros_like(ctl.qbar_log[:rows]), self.dt,
-                            self.exp.learning.smoother_window_s)
+        if self.warm_smoother:
+            smoother_derivative(np.zeros_like(ctl.qbar_log[:rows]), self.dt,
+                                self.exp.learning.smoother_window_s)
         self._estimate_w(np.zeros_like(ctl.qbar_log[:rows]))
 
     def _estimate_w(self, qbar: np.ndarray) -> np.ndarray:
