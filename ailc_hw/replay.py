@@ -177,7 +177,8 @@ def print_replay(console, trials: list[dict]) -> None:
 
 def robot_from_log(trial: dict | list):
     """The robot description attached to the log (not the one on disk today): of the first
-    trial that has it, given several."""
+    trial that has it, given several; its geometry (robot.geometry: the limits and the flange,
+    without the compiled kernels)."""
     trials = trial if isinstance(trial, list) else [trial]
     for t in trials:
         text = t["attachments"].get("robot.yaml")
@@ -188,8 +189,7 @@ def robot_from_log(trial: dict | list):
 
 def robot_of_run(run_dir: Path):
     """The robot attached to a run's first trial file (the one write_report draws with), read
-    through the file's attachment index alone: the report loads it on a thread (~0.9 s, numba's
-    kernels) while the logs are still being read."""
+    through the file's attachment index alone, on a thread while the logs are still read."""
     first = trial_files(run_dir)[0] if Path(run_dir).is_dir() else Path(run_dir)
     with open(first, "rb") as f:  # a damaged first file: write_report finds another's
         for a in make_reader(f).iter_attachments():
@@ -199,7 +199,7 @@ def robot_of_run(run_dir: Path):
 
 
 def _robot_from_text(text: bytes):
-    from .robot import load
+    from .robot.geometry import load_geometry as load
 
     with tempfile.TemporaryDirectory(prefix="ailc-hw-") as tmp:  # removed when loaded
         path = Path(tmp) / "robot.yaml"
@@ -369,7 +369,7 @@ def write_report(trials: list[dict], out_dir: Path, robot=None, pool=None,
         last = next((t for t in reversed(s) if t["samples"] and intact(t)), None) if first \
             else None
         if first is not None:
-            flange = lambda qs: np.array([robot.fk(q)[:3, 3] for q in qs[::20]])  # noqa: E731
+            flange = lambda qs: robot.flange_positions(qs[::20])  # noqa: E731
             draw(F.draw_paths, name, flange(joint_states(first)["q_d"]),
                  [(t["k"], flange(joint_states(t)["q"])) for t in (first, last)],
                  out_dir / f"fig23_path_{name}.png")

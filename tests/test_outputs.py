@@ -12,7 +12,7 @@ from mcap.reader import make_reader
 
 from ailc_hw.cli import main
 
-from helpers import CONFIGS  # noqa: F401 - the tests' own config folder, imported for its setup
+from helpers import CONFIGS  # the repository's configs (the robot file), and the tests' setup
 
 
 @pytest.fixture(scope="module")
@@ -394,3 +394,25 @@ def test_the_torque_view_is_tall_enough_for_six_legend_entries():
 
     assert TORQUE_ROW_SHARES[0] >= 2 * max(TORQUE_ROW_SHARES[1:])
     assert blueprint(6) is not None
+
+
+def test_the_reports_flange_is_the_robots_and_the_report_never_loads_the_kernels(run2, tmp_path):
+    """The report draws Fig. 2/3 with the logged robot's geometry in numpy (robot.geometry), the
+    same flange as Robot.fk, and its process never imports numba (its import and kernel cache
+    were ~1.3 s of CPU beside the figure workers)."""
+    from ailc_hw.replay import load_run, robot_from_log
+    from ailc_hw.robot import load
+
+    geometry = robot_from_log(load_run(run2, per_trial_only=True))
+    robot = load(CONFIGS / "a465.yaml")
+    qs = np.random.default_rng(4).uniform(-np.pi, np.pi, (300, robot.n))
+    want = np.array([robot.fk(q)[:3, 3] for q in qs])
+    assert np.allclose(geometry.flange_positions(qs), want, rtol=0, atol=1e-12)
+    assert np.array_equal(geometry.tau_max, robot.tau_max)
+    code = ("import sys; from ailc_hw.cli import main; rc = main(['report', sys.argv[1], '--out', "
+            "sys.argv[2]]); print('numba' in sys.modules); sys.exit(rc)")
+    proc = subprocess.run([sys.executable, "-c", code, str(run2), str(tmp_path / "r")],
+                          capture_output=True, text=True, timeout=600)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip().splitlines()[-1] == "False"
+    assert (tmp_path / "r" / "fig23_path_causal.png").stat().st_size > 10_000

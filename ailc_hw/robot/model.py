@@ -14,6 +14,7 @@ import numpy as np
 from ..schema import load_model
 from . import kernels as K
 from .config import RobotConfig
+from .geometry import dh_table
 from .ik import SphericalWristIK, has_spherical_wrist
 
 
@@ -62,8 +63,7 @@ class Robot:
         self.config = config
         self.source = source
         self.n = len(config.dh)
-        self.dh = np.array(
-            [[r.d, r.a, np.radians(r.alpha_deg), np.radians(r.offset_deg)] for r in config.dh])
+        self.dh = dh_table(config)
         self.links = tuple(
             LinkInertia(l.mass_kg, np.array(l.com_m, float), _inertia_matrix(l.inertia_kg_m2))
             for l in config.links)
