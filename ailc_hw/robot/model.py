@@ -14,7 +14,7 @@ import numpy as np
 from ..schema import load_model
 from . import kernels as K
 from .config import RobotConfig
-from .geometry import dh_table
+from .geometry import RobotGeometry
 from .ik import SphericalWristIK, has_spherical_wrist
 
 
@@ -56,14 +56,12 @@ def rotation_error(R_desired: np.ndarray, R: np.ndarray) -> np.ndarray:
     return axis / (2.0 * s) * angle
 
 
-class Robot:
-    """A serial revolute arm built from a validated RobotConfig."""
+class Robot(RobotGeometry):
+    """A serial revolute arm built from a validated RobotConfig: its geometry (RobotGeometry,
+    numpy alone) and the compiled kinematics and dynamics."""
 
     def __init__(self, config: RobotConfig, source: str = "<config>"):
-        self.config = config
-        self.source = source
-        self.n = len(config.dh)
-        self.dh = dh_table(config)
+        super().__init__(config, source)  # config, source, n, dh, tau_max
         self.links = tuple(
             LinkInertia(l.mass_kg, np.array(l.com_m, float), _inertia_matrix(l.inertia_kg_m2))
             for l in config.links)
@@ -74,7 +72,6 @@ class Robot:
         self.q_max = np.radians([p[1] for p in lim.position_deg])
         self.qd_max = np.radians(lim.speed_deg_s)
         self.qdd_max = np.radians(lim.acceleration_deg_s2)
-        self.tau_max = np.array(lim.torque_nm, float)
         d = config.drive
         self.gear_ratio = np.array(d.gear_ratio, float)
         self.counts_per_rev = np.array(d.encoder_counts_per_rev, np.int64)
