@@ -10,13 +10,19 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from .cli_parser import SUBCOMMANDS, backend_options, build_parser
 from .errors import ConfigError
 from .exit_codes import exit_code_for
 from .preflight import confirm_enable  # noqa: F401 (tests)
-from .run_spec import RunSpec
 from .startup_signals import startup_handlers
+
+if TYPE_CHECKING:
+    from .run_spec import RunSpec
+# run_spec (pydantic, ~0.25 s) is imported where a command needs it: this module is also the
+# main module of every spawned process (the log writers, the report's workers), which import it
+# again and need none of it
 
 
 def _set_keys(items: list[str]) -> dict:
@@ -41,6 +47,8 @@ def _set_keys(items: list[str]) -> dict:
 
 def spec_from_args(args) -> RunSpec:
     """`ailc-hw run`'s options as the run API's spec (ailc_hw.run_spec.RunSpec)."""
+    from .run_spec import RunSpec
+
     fields = {"config": args.config, "backend": args.backend,
               "backend_options": backend_options(args, args.backend),
               "overrides": _set_keys(args.set_keys), "reset": args.reset,
@@ -76,6 +84,7 @@ def cmd_check_host(args, out) -> int:
 def cmd_bounds(args, out) -> int:
     from . import run
     from .progress import print_bounds
+    from .run_spec import RunSpec
 
     p = run.prepare(RunSpec.of(config=args.config))
     print_bounds(out, p.exp, p.bounds, p.theta_star, p.gains)
