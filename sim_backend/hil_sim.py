@@ -30,6 +30,8 @@ class SimulatedQuanserBackend(QuanserHILBackend):
     can_place = True
 
     def __init__(self, robot, cfg, rate_hz, rig: QuanserRig, calibration_path):
+        # the SDK as EX's examples import it (`from quanser.hardware import HIL`), under the
+        # stand-in's prefix: docs/quanser-standin.md, PKG and EX
         super().__init__(robot, cfg, rate_hz, load(prefix=STANDIN), calibration_path)
         self.rig = rig
         if isinstance(rig.clock, SimulatedHostClock):  # a virtual board: the loop keeps its time
@@ -52,12 +54,15 @@ class SimulatedQuanserBackend(QuanserHILBackend):
         self.set_state(q, np.zeros(len(q)))
 
     def release(self) -> None:
-        self.rig.detach()  # unplugged: the next rig's board takes its place
+        # unplugged: the next rig's board takes its place (PKG: `close()` is a no-op without a card)
+        self.rig.detach()
 
 
 def parse_board_fault(spec: str, rig: QuanserRig) -> None:
     """CALL:AFTER:CODE (the call raises HILError(-CODE) after AFTER successful ones), or
     estop:SAMPLE / limit:SAMPLE (that input goes active at the board's sample SAMPLE)."""
+    # a call's HILError(-CODE): Quanser's PKG `HILError(result)` for result < 0, codes from ERR
+    # (docs/quanser-standin.md, "short name" table; quanser_errors.h as reproduced there)
     parts = spec.split(":")
     try:
         if parts[0] in FAULT_KINDS and len(parts) == 2:

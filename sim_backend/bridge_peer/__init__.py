@@ -8,7 +8,10 @@ configs/a465-bridge.dbc, python-can's documentation and source, and the Lawicel 
 never from the project's own emulators or driver. See docs/bridge-peer.md.
 """
 
+# the bridge's behaviour: docs/bridge-protocol.md, "States", "One cycle" and "Bridge obligations"
 from .bridge import Bridge, BridgeConfig, RxFrame
+
+# the arm behind it: counts as docs/bridge-protocol.md, "Frames" carries them (int24 per joint)
 from .plant import Plant
 
 __all__ = ["Bridge", "BridgeConfig", "Plant", "RxFrame"]

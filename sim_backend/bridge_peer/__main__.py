@@ -43,11 +43,15 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--channel", default=DEFAULT_GROUP, help="udp_multicast group (loopback-only default)")
     ap.add_argument("--port", type=int, default=DEFAULT_PORT, help="udp_multicast port: one per bus")
     ap.add_argument("--hop-limit", type=int, default=0, help="udp_multicast hop limit / TTL (0: this host)")
+    # docs/bridge-protocol.md, "Frames": node id N and base identifier B (default 0x100)
     ap.add_argument("--node", type=int, default=1)
     ap.add_argument("--base", type=_int_auto, default=0x100)
+    # docs/bridge-protocol.md, "Resolved in 1.1: when the command watchdog is armed": 5 ms
     ap.add_argument("--watchdog-ms", type=float, default=5.0)
+    # docs/bridge-protocol.md, "States": a HEARTBEAT every 100 ms
     ap.add_argument("--heartbeat-ms", type=float, default=100.0)
     ap.add_argument("--boot-ms", type=float, default=10.0)
+    # docs/bridge-protocol.md, "Resolved in 1.1: what a BOOT heartbeat means" (1.0 had none)
     ap.add_argument("--no-boot-heartbeat", action="store_true",
                     help="behave as a 1.0 bridge: the first heartbeat already says DISABLED")
     ap.add_argument("--torque-limit", type=_floats, default=TORQUE_LIMIT_NM, help="N m, six values")
@@ -58,6 +62,7 @@ def parser() -> argparse.ArgumentParser:
     ap.add_argument("--fault", action="append", default=[], metavar="WHEN:ACTION",
                     help="t=SECONDS:ACTION or cycle=N:ACTION (see faults.py)")
     ap.add_argument("--control", metavar="PATH", help="UNIX socket for fault actions and status")
+    # docs/bridge-protocol.md, "Roles and bus": 1 Mbit/s classical CAN; Lawicel CAN232 manual, "S8"
     ap.add_argument("--bitrate", type=int, default=1000000, help="the CAN bus's bit rate (slcan: S8)")
     ap.add_argument("--line-baud", type=int, default=0,
                     help="slcan: model a serial line of this many baud (8N1); 0 = as fast as the pty")

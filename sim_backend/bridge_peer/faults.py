@@ -81,15 +81,15 @@ class Injector:
     def apply(self, action: Action, now: float) -> dict:
         bridge = self.bridge
         name, value = action.name, action.value
-        if name == "silent":
+        if name == "silent":  # docs/bridge-protocol.md, "Host obligations": a lost bridge is silence
             self.silent = True
         elif name == "talk":
             self.silent = False
-        elif name == "heartbeat":
+        elif name == "heartbeat":  # docs/bridge-protocol.md, "States": the 100 ms HEARTBEAT
             bridge.heartbeats_on = _on_off(value)
         elif name == "fault":
             code = int(value)
-            if not 1 <= code <= 7:
+            if not 1 <= code <= 7:  # docs/bridge-protocol.md, "Frames": fault codes 1..7 (FB_C, EMCY)
                 raise ActionError(f"fault code {code} is not 1..7")
             joint = int(action.option("joint", 0))
             detail = int(action.option("detail", 0))
@@ -99,20 +99,20 @@ class Injector:
                 bridge.trip(now, code, joint, detail)
         elif name == "clear":
             bridge.clear_cause(int(value))
-        elif name == "estop":
+        elif name == "estop":  # docs/bridge-protocol.md, "Bridge obligations": the e-stop input, fault 6
             bridge.set_estop(now, _on_off(value))
-        elif name == "encoder_error":
+        elif name == "encoder_error":  # docs/bridge-protocol.md, "Encoder faults and the position field (1.2)"
             bridge.set_encoder_error(now, _joint(value), True)
         elif name == "encoder_ok":
             bridge.set_encoder_error(now, _joint(value), False)
-        elif name == "rehome":
+        elif name == "rehome":  # docs/bridge-protocol.md, "Encoder faults ...": counters restart at zero
             if not bridge.rehome(now, _joint(value)):
                 raise ActionError(f"joint {value} still reports an encoder error")
-        elif name == "reboot":
+        elif name == "reboot":  # docs/bridge-protocol.md, "Resolved in 1.1: what a BOOT heartbeat means"
             bridge.power_up(now)
         elif name == "refuse_enable":
             bridge.refuse_enable = _on_off(value)
-        elif name == "delay":
+        elif name == "delay":  # docs/bridge-protocol.md, "Timing budget": a late answer, past the host's deadline
             bridge.answer_delay_s = float(value) / 1000.0
         elif name == "status":
             pass

@@ -43,6 +43,7 @@ class UdpMulticastLink:
         return self.bus.fileno()
 
     # source: python-can udp_multicast utils.py: unpack_message (msgpack of the Message fields)
+    # docs/bridge-protocol.md, "One cycle": frames stamped on arrival, judged in that order
     def read_frames(self) -> list[RxFrame]:
         frames = []
         while True:
@@ -62,6 +63,7 @@ class UdpMulticastLink:
                                   is_remote_frame=msg.is_remote_frame,
                                   is_error_frame=msg.is_error_frame, is_fd=msg.is_fd))
 
+    # docs/bridge-protocol.md, "Frames": classical frames, 11-bit identifiers, 8 data bytes
     def send(self, arbitration_id: int, data: bytes) -> None:
         self.bus.send(self._can.Message(arbitration_id=arbitration_id, data=data,
                                         is_extended_id=False))
@@ -102,6 +104,7 @@ class SlcanPtyLink:
     def fileno(self) -> int:
         return self.master
 
+    # docs/bridge-protocol.md, "One cycle": frames stamped on arrival, judged in that order
     def read_frames(self) -> list[RxFrame]:
         now = time.monotonic()
         try:
@@ -123,6 +126,7 @@ class SlcanPtyLink:
                         is_remote_frame=f.is_remote_frame)
                 for arrival, f in self.adapter.take_bus_frames()]
 
+    # docs/bridge-protocol.md, "Frames": classical frames, 11-bit identifiers, 8 data bytes
     def send(self, arbitration_id: int, data: bytes) -> None:
         now = time.monotonic()
         self.adapter.from_bus(BusFrame(arbitration_id, data, len(data)), now)

@@ -74,9 +74,11 @@ class Plant:
 
     def apply(self, now: float, torques_nm: Sequence[float]) -> None:
         """The amplifiers take a new torque at `now` (integrating the old one up to then first)."""
+        # docs/bridge-protocol.md, "One cycle": the pair's torques are applied on CMD_B's arrival
         self.advance_to(now)
         self.tau = [float(t) for t in torques_nm]
 
+    # docs/bridge-protocol.md, "Frames": FB pos fields are the raw int24 encoder counts
     def encoder_counts(self, joint: int) -> int:
         """The motor encoder's count as the joint angle maps onto it (direction included): what an
         incremental counter would read, relative to the angle zero."""

@@ -80,12 +80,14 @@ class Runner:
         signal.signal(signal.SIGINT, self.stop)
 
     def _deliver(self, frames) -> None:
+        # docs/bridge-protocol.md, "One cycle": each frame judged in arrival order, a pair on CMD_B
         for frame in frames:
             self.bridge.receive(frame)
             # a `cycle=N` fault acts before the next frame is looked at
             self.schedule.fire_due(self.injector, frame.arrival)
 
     def _send_due(self, now: float) -> None:
+        # docs/bridge-protocol.md, "Timing budget": feedback, heartbeats and EMCY when they are due
         for arbitration_id, data in self.bridge.due_frames(now):
             if self.injector.silent:
                 self.injector.suppressed_frames += 1
@@ -112,7 +114,7 @@ class Runner:
         if self.control and self.control.fileno() in readable:
             self.control.handle(self.injector, self.link, now)
         self.schedule.fire_due(self.injector, now)
-        self.bridge.poll(now)
+        self.bridge.poll(now)  # docs/bridge-protocol.md, "Checked in 1.2": the watchdog on its clock
         self._send_due(now)
 
     def run(self) -> None:

@@ -30,7 +30,7 @@ F_DATA_OVERRUN = 0x08
 F_BUS_ERROR = 0x80
 
 
-# source: Lawicel CAN232 manual v3, "ASCII Commands": "sxxyy" (BTR0/BTR1 of an SJA1000 at 16 MHz)
+# source: LAWICEL CAN232 Manual v3 (can232_v3.pdf, docs/bridge-peer.md "Commands"), "ASCII Commands": "sxxyy" (BTR0/BTR1 of an SJA1000 at 16 MHz)
 def btr_bitrate(btr0: int, btr1: int) -> float:
     """The bit rate of SJA1000 BTR0/BTR1 (Philips SJA1000 data sheet, bus timing registers:
     BRP = BTR0 bits 0-5, TSEG1 = BTR1 bits 0-3, TSEG2 = BTR1 bits 4-6), for the 8 MHz clock
@@ -49,7 +49,7 @@ class BusFrame:
     is_remote_frame: bool = False
 
 
-# source: Lawicel CAN232 manual v3, "ASCII Commands": "tiiildd..", "Tiiiiiiiildd.." received frames, optional timestamp (Z1)
+# source: LAWICEL CAN232 Manual v3 (can232_v3.pdf, docs/bridge-peer.md "Commands"), "ASCII Commands": "tiiildd..", "Tiiiiiiiildd.." received frames, optional timestamp (Z1)
 def frame_text(frame: BusFrame, timestamp_ms: int | None) -> bytes:
     """"tiiildd...[CR]" (or T/r/R), with the 4-hex-digit time stamp before the CR under Z1."""
     kind = ("R" if frame.is_extended_id else "r") if frame.is_remote_frame else \
@@ -60,7 +60,7 @@ def frame_text(frame: BusFrame, timestamp_ms: int | None) -> bytes:
     return f"{kind}{ident}{frame.dlc:d}{body}{stamp}".encode() + OK
 
 
-# source: Lawicel CAN232 manual v3, "ASCII Commands": "t", "T", "r", "R" transmit commands (python-can slcan.py sends t/T)
+# source: LAWICEL CAN232 Manual v3 (can232_v3.pdf, docs/bridge-peer.md "Commands"), "ASCII Commands": "t", "T", "r", "R" transmit commands (python-can slcan.py sends t/T)
 def parse_transmit(text: str) -> BusFrame | None:
     """t/T/r/R commands: "iii - Identifier in hex (000-7FF)", "l - Data length (0-8)", "dd - Byte
     value in hex (00-FF). Numbers of dd pairs must match the data length, otherwise an error occur."""
@@ -116,7 +116,7 @@ class SlcanAdapter:
                          "frames_dropped": 0, "frames_lost_bitrate": 0}
 
     # ---- serial-line timing ----------------------------------------------------------------
-    # source: Lawicel CAN232 manual v3: 8N1 serial line, 10 bit times a character
+    # source: LAWICEL CAN232 Manual v3 (can232_v3.pdf, docs/bridge-peer.md "Commands"): 8N1 serial line, 10 bit times a character
     def _line_time(self, nbytes: int) -> float:
         """8N1: ten bit times a character, when a line rate is modelled (0 = as fast as the pty)."""
         return 0.0 if self.line_baud <= 0 else nbytes * 10.0 / self.line_baud
@@ -160,7 +160,7 @@ class SlcanAdapter:
             if reply:
                 self._reply(due, reply)
 
-    # source: Lawicel CAN232 manual v3, "ASCII Commands": one command per CR; CR for OK, BELL for ERROR
+    # source: LAWICEL CAN232 Manual v3 (can232_v3.pdf, docs/bridge-peer.md "Commands"), "ASCII Commands": one command per CR; CR for OK, BELL for ERROR
     def _execute(self, text: str, now: float) -> bytes:
         if not text:
             return ERROR  # an empty command is no command of the manual
@@ -232,7 +232,7 @@ class SlcanAdapter:
             return b"NP465" + OK
         return ERROR
 
-    # source: Lawicel CAN232 manual v3, "ASCII Commands": "t"/"T": "z[CR]"/"Z[CR]" on success (auto poll/send)
+    # source: LAWICEL CAN232 Manual v3 (can232_v3.pdf, docs/bridge-peer.md "Commands"), "ASCII Commands": "t"/"T": "z[CR]"/"Z[CR]" on success (auto poll/send)
     def _transmit(self, text: str, now: float) -> bytes:
         """"only active if the CAN232 is open in normal mode"; with Auto Poll on it "replies z[CR]
         for OK" (t, T, r, R alike in the CAN232 text), else CR."""
@@ -255,16 +255,16 @@ class SlcanAdapter:
         return frames
 
     # ---- bus -> adapter -> host ------------------------------------------------------------
-    # source: Lawicel CAN232 manual v3, "ASCII Commands": "Zn": time stamp in ms, 0-60 000, wrapping
+    # source: LAWICEL CAN232 Manual v3 (can232_v3.pdf, docs/bridge-peer.md "Commands"), "ASCII Commands": "Zn": time stamp in ms, 0-60 000, wrapping
     def _timestamp(self, now: float) -> int | None:
         return int((now - self.start) * 1000.0) % 60000 if self.timestamps else None
 
-    # source: Lawicel CAN232 manual v3, "ASCII Commands": "P" polls one frame (refused with BELL when auto poll is on)
+    # source: LAWICEL CAN232 Manual v3 (can232_v3.pdf, docs/bridge-peer.md "Commands"), "ASCII Commands": "P" polls one frame (refused with BELL when auto poll is on)
     def _poll_one(self, now: float) -> bytes:
         arrival, frame = self.fifo.popleft()
         return frame_text(frame, self._timestamp(arrival))[:-1]
 
-    # source: Lawicel CAN232 manual v3: received frames queue in the FIFO; F bit 0 when it is full
+    # source: LAWICEL CAN232 Manual v3 (can232_v3.pdf, docs/bridge-peer.md "Commands"): received frames queue in the FIFO; F bit 0 when it is full
     def from_bus(self, frame: BusFrame, now: float) -> None:
         """A frame on the CAN bus: sent on to the host at once under Auto Poll, else kept for P/A."""
         if not self.open:

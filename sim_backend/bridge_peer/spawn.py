@@ -67,8 +67,12 @@ class PeerProcess:
     def bus_kwargs(self) -> dict:
         """What `can.Bus(**kwargs)` needs to reach this peer."""
         if self.transport == "udp_multicast":
+            # python-can can/interfaces/udp_multicast/bus.py: UdpMulticastBus(channel, port,
+            # hop_limit, fd); fd off: docs/bridge-protocol.md, "Roles and bus" (classical CAN)
             return {"interface": "udp_multicast", "channel": self.channel, "port": self.port,
                     "hop_limit": 0, "fd": False}
+        # python-can can/interfaces/slcan.py: slcanBus(channel, bitrate, sleep_after_open); 1 Mbit/s
+        # per docs/bridge-protocol.md, "Roles and bus"
         return {"interface": "slcan", "channel": self.pty_path, "bitrate": 1000000,
                 "sleep_after_open": 0}
 

@@ -25,18 +25,23 @@ class Image:
 # source: System V ABI, "ELF Header" (e_ident, e_machine, e_entry, e_phoff, e_shoff)
 def load(path) -> Image:
     data = open(path, "rb").read()
+    # System V gABI, "ELF Header", e_ident: ELFMAG, EI_CLASS = ELFCLASS32, EI_DATA = ELFDATA2LSB
+    # (https://refspecs.linuxfoundation.org/elf/gabi4+/ch4.eheader.html)
     if data[:4] != b"\x7fELF" or data[4] != 1 or data[5] != 1:
         raise ValueError(f"{path}: not a 32-bit little-endian ELF")
     (_, machine, _, entry, phoff, shoff, _, _, phentsize, phnum, shentsize,
      shnum, _) = struct.unpack_from("<HHIIIIIHHHHHH", data, 16)
-    if machine != 40:  # EM_ARM
+    if machine != 40:  # EM_ARM: ARM IHI 0044 (ELF for the Arm Architecture), "ELF Header"
         raise ValueError(f"{path}: not an ARM image (e_machine {machine})")
     img = Image(entry)
+    # System V gABI, "Program Header": PT_LOAD segments at p_paddr (the image's load address in
+    # flash, where the board's boot copies from: ST RM0390, "Boot configuration")
     for i in range(phnum):
         ptype, off, _vaddr, paddr, filesz, _memsz, _flags, _align = struct.unpack_from(
             "<IIIIIIII", data, phoff + i * phentsize)
         if ptype == PT_LOAD and filesz:
             img.segments.append((paddr, data[off:off + filesz]))
+    # System V gABI, "Sections" and "Symbol Table": Elf32_Shdr, SHT_SYMTAB, sh_link -> its strtab
     sections = [struct.unpack_from("<IIIIIIIIII", data, shoff + i * shentsize)
                 for i in range(shnum)]
     for sh in sections:
