@@ -8,10 +8,10 @@ timing, as the spec intends, at the price of one period of transport delay again
 
 The per-cycle path runs on the control thread (no Notifier thread) with two pre-built messages
 packed in place, and the feedback's bytes copied into one buffer; the arithmetic of both (torque
-to raw, int24 to counts, counts to radians) is compiled (frame_kernels.py). Every unexpected, stale, mismatched or malformed frame is
-counted and never raises; the spec's trip conditions and a lost bus (python-can raising on send
-or receive: the interface went down) raise BridgeFault (a HALError), which the HAL turns into FAULT
-and the loop into a trip. A missed cycle hands back the last sample with its old time stamp: the
+to raw, int24 to counts, counts to radians) is compiled (frame_kernels.py). Every unexpected,
+stale, mismatched or malformed frame is counted and never raises; the spec's trip conditions and
+a lost bus (python-can raising on send or receive: the interface went down) raise BridgeFault (a
+HALError), which the HAL turns into FAULT and the loop into a trip. A missed cycle hands back the last sample with its old time stamp: the
 supervisor's max_stale_cycles (the spec's K) is the one owner of the missed-sample rule.
 
 Before each send the receive queue is drained (an EMCY, a FAULT heartbeat or an error frame that
@@ -56,7 +56,6 @@ from .frame_clock import FrameClock
 from .handshake import Handshake
 
 log = logging.getLogger("ailc_hw.can")
-_PAIR_ERROR_OR_CLAMPED = p.FLAG_PAIR_ERROR | p.FLAG_CLAMPED
 
 COUNTER_NAMES = ("cycles", "missed_cycles", "stale_frames", "pair_errors", "unexpected_ids",
                  "malformed_frames", "bridge_clamps", "error_frames", "heartbeats",
@@ -187,11 +186,10 @@ class CanBridgeBackend(Handshake, CalibratedCounts, Backend):
                 self.bridge_state = last
             elif k == 1:
                 self.bridge_flags = last
-                if last & _PAIR_ERROR_OR_CLAMPED:
-                    if last & p.FLAG_PAIR_ERROR:
-                        c["pair_errors"] += 1
-                    if last & p.FLAG_CLAMPED:
-                        c["bridge_clamps"] += 1
+                if last & p.FLAG_PAIR_ERROR:
+                    c["pair_errors"] += 1
+                if last & p.FLAG_CLAMPED:
+                    c["bridge_clamps"] += 1
             else:
                 self.bridge_fault = last
             return 1 << k
